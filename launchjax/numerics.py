@@ -1,0 +1,207 @@
+"""Gradient-safe numerics and input checks shared by every model.
+
+Everything here is a pure function of arrays that works under `jax.jit`, `jax.vmap` and
+`jax.grad`, with finite values *and* finite gradients at the points where the naive formula
+is singular (a zero vector, the origin of atan2, a table knot).
+
+The `check_*` helpers validate inputs eagerly: they raise a `ValueError` naming the argument
+when the value is concrete (plain Python/NumPy/JAX arrays) and do nothing when it is a tracer,
+so the same constructor runs inside `jit`/`vmap` without host callbacks.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Float
+
+__all__ = [
+    "safe_norm",
+    "safe_normalize",
+    "safe_sqrt",
+    "safe_atan2",
+    "interp1d",
+    "interp_table",
+    "smooth_clip",
+    "smooth_max",
+    "require_x64",
+    "is_concrete",
+    "check_finite",
+    "check_positive",
+    "check_nonnegative",
+    "check_shape",
+    "check_in_range",
+    "check_option",
+]
+
+
+def safe_sqrt(x: ArrayLike) -> Array:
+    """sqrt(x) for x >= 0 with a zero (not infinite) gradient at x = 0."""
+    x = jnp.asarray(x)
+    ok = x > 0
+    return jnp.where(ok, jnp.sqrt(jnp.where(ok, x, 1.0)), 0.0)
+
+
+def safe_norm(x: ArrayLike, axis: int = -1, keepdims: bool = False) -> Array:
+    """Euclidean norm |x| along `axis`; value 0 and gradient 0 at x = 0 (never NaN)."""
+    x = jnp.asarray(x)
+    return safe_sqrt(jnp.sum(x * x, axis=axis, keepdims=keepdims))
+
+
+def safe_normalize(x: ArrayLike, axis: int = -1) -> Array:
+    """x / |x| along `axis`; the zero vector maps to the zero vector with zero gradient."""
+    x = jnp.asarray(x)
+    n = safe_norm(x, axis=axis, keepdims=True)
+    ok = n > 0
+    return jnp.where(ok, x / jnp.where(ok, n, 1.0), 0.0)
+
+
+def safe_atan2(y: ArrayLike, x: ArrayLike) -> Array:
+    """atan2(y, x) with value 0 and zero gradient at the origin (y = x = 0)."""
+    y, x = jnp.asarray(y), jnp.asarray(x)
+    ok = (x != 0) | (y != 0)
+    return jnp.where(ok, jnp.arctan2(jnp.where(ok, y, 0.0), jnp.where(ok, x, 1.0)), 0.0)
+
+
+def interp1d(x: ArrayLike, xp: ArrayLike, fp: ArrayLike, smoothing: float = 0.0) -> Array:
+    """Linear interpolation of fp(xp) at x, clamped to the end values outside [xp0, xpN].
+
+    Args:
+        x: query points, any shape.
+        xp: strictly increasing knots, shape (n,).
+        fp: values at the knots, shape (n,) or (n, ...) for vector-valued tables.
+        smoothing: width (in units of x) of a quadratic blend around each interior knot;
+            0 gives the exact piecewise-linear interpolant, > 0 a C1 curve that equals it
+            outside the blend zones (width must be below half the smallest knot spacing).
+
+    Returns:
+        Interpolated values, shape x.shape + fp.shape[1:].
+    """
+    x, xp, fp = jnp.asarray(x), jnp.asarray(xp), jnp.asarray(fp)
+    n = xp.shape[0]
+    xc = jnp.clip(x, xp[0], xp[-1])
+    idx = jnp.clip(jnp.searchsorted(xp, xc, side="right") - 1, 0, n - 2)
+    x0, x1 = xp[idx], xp[idx + 1]
+    w = (xc - x0) / (x1 - x0)
+    w = w.reshape(w.shape + (1,) * (fp.ndim - 1))
+    y = fp[idx] * (1.0 - w) + fp[idx + 1] * w
+    if smoothing > 0.0 and n > 2:
+        # Replace each interior kink c*relu(x - k) by a C1 quadratic over |x - k| < s/2:
+        # y += c * (s/2 - |d|)^2 / (2 s) inside the zone, which equals y_lin outside it.
+        bshape = (-1,) + (1,) * (fp.ndim - 1)
+        slopes = (fp[1:] - fp[:-1]) / (xp[1:] - xp[:-1]).reshape(bshape)
+        kinks = slopes[1:] - slopes[:-1]  # (n - 2, ...)
+        d = jnp.abs(xc[..., None] - xp[1:-1])  # x.shape + (n - 2,)
+        half = 0.5 * smoothing
+        bump = jnp.where(d < half, (half - jnp.minimum(d, half)) ** 2 / (2.0 * smoothing), 0.0)
+        y = y + jnp.tensordot(bump, kinks, axes=([-1], [0]))
+    return y
+
+
+def interp_table(
+    x: ArrayLike, y: ArrayLike, xp: ArrayLike, yp: ArrayLike, fp: ArrayLike
+) -> Array:
+    """Bilinear interpolation of a 2-D table fp[i, j] = f(xp[i], yp[j]), clamped at the edges."""
+    x, y = jnp.asarray(x), jnp.asarray(y)
+    xp, yp, fp = jnp.asarray(xp), jnp.asarray(yp), jnp.asarray(fp)
+
+    def locate(v, knots):
+        vc = jnp.clip(v, knots[0], knots[-1])
+        i = jnp.clip(jnp.searchsorted(knots, vc, side="right") - 1, 0, knots.shape[0] - 2)
+        return i, (vc - knots[i]) / (knots[i + 1] - knots[i])
+
+    i, u = locate(x, xp)
+    j, v = locate(y, yp)
+    return (
+        fp[i, j] * (1 - u) * (1 - v)
+        + fp[i + 1, j] * u * (1 - v)
+        + fp[i, j + 1] * (1 - u) * v
+        + fp[i + 1, j + 1] * u * v
+    )
+
+
+def smooth_clip(x: ArrayLike, limit: ArrayLike) -> Array:
+    """Smooth saturation limit * tanh(x / limit): slope 1 at 0, |result| < limit, C-infinity."""
+    x, limit = jnp.asarray(x), jnp.asarray(limit)
+    return limit * jnp.tanh(x / limit)
+
+
+def smooth_max(x: ArrayLike, sharpness: float, axis: int = -1) -> Array:
+    """Log-sum-exp soft maximum along `axis`: max(x) <= result <= max(x) + log(n)/sharpness."""
+    x = jnp.asarray(x)
+    return jax.scipy.special.logsumexp(sharpness * x, axis=axis) / sharpness
+
+
+# --- Input checks ---------------------------------------------------------------------------
+
+
+def require_x64() -> None:
+    """Raise if JAX's float64 mode is off (launchjax turns it on when imported)."""
+    if not jax.config.jax_enable_x64:
+        raise RuntimeError(
+            "launchjax needs float64: jax_enable_x64 is off. ECI positions (~6.4e6 m) cannot be "
+            "held in float32. Do not disable it after importing launchjax, or set "
+            "JAX_ENABLE_X64=1."
+        )
+
+
+def is_concrete(x) -> bool:
+    """True when x holds concrete values (not a JAX tracer inside jit/vmap/grad)."""
+    leaves = jax.tree_util.tree_leaves(x)
+    return not any(isinstance(leaf, jax.core.Tracer) for leaf in leaves)
+
+
+def _concrete(x):
+    return np.asarray(x) if is_concrete(x) else None
+
+
+def check_finite(name: str, x) -> None:
+    """Raise ValueError naming `name` if concrete x holds NaN or infinity."""
+    v = _concrete(x)
+    if v is not None and v.dtype.kind in "fc" and not np.all(np.isfinite(v)):
+        raise ValueError(f"{name} must be finite, got {v!r}")
+
+
+def check_positive(name: str, x) -> None:
+    """Raise ValueError naming `name` unless concrete x is finite and > 0 everywhere."""
+    check_finite(name, x)
+    v = _concrete(x)
+    if v is not None and not np.all(v > 0):
+        raise ValueError(f"{name} must be > 0, got {v!r}")
+
+
+def check_nonnegative(name: str, x) -> None:
+    """Raise ValueError naming `name` unless concrete x is finite and >= 0 everywhere."""
+    check_finite(name, x)
+    v = _concrete(x)
+    if v is not None and not np.all(v >= 0):
+        raise ValueError(f"{name} must be >= 0, got {v!r}")
+
+
+def check_in_range(name: str, x, lo: float, hi: float) -> None:
+    """Raise ValueError naming `name` unless concrete x lies in [lo, hi] everywhere."""
+    check_finite(name, x)
+    v = _concrete(x)
+    if v is not None and not np.all((v >= lo) & (v <= hi)):
+        raise ValueError(f"{name} must lie in [{lo}, {hi}], got {v!r}")
+
+
+def check_shape(name: str, x, shape: tuple) -> None:
+    """Raise ValueError naming `name` unless x's trailing axes equal `shape`.
+
+    Leading (batch) axes are allowed. A `None` in `shape` matches any length.
+    """
+    s = jnp.shape(x)
+    ok = len(s) >= len(shape) and all(
+        want is None or got == want for got, want in zip(s[len(s) - len(shape) :], shape)
+    )
+    if not ok:
+        want = "(..., " + ", ".join("n" if d is None else str(d) for d in shape) + ")"
+        raise ValueError(f"{name} must have shape {want}, got shape {s}")
+
+
+def check_option(name: str, value, allowed) -> None:
+    """Raise ValueError naming `name` unless `value` is one of `allowed`."""
+    if value not in allowed:
+        raise ValueError(f"{name} must be one of {sorted(allowed)!r}, got {value!r}")
