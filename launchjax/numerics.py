@@ -192,7 +192,7 @@ def check_shape(name: str, x, shape: tuple) -> None:
 
     Leading (batch) axes are allowed. A `None` in `shape` matches any length.
     """
-    s = jnp.shape(x)
+    s = np.shape(x)
     ok = len(s) >= len(shape) and all(
         want is None or got == want for got, want in zip(s[len(s) - len(shape) :], shape)
     )
