@@ -1,0 +1,132 @@
+"""The 6DOF vector field of a variable-mass rigid body over a rotating Earth.
+
+State (`FlightState`): r_i ECI position of the CG [m], v_i inertial velocity in ECI [m/s],
+q_ib scalar-first unit quaternion body -> ECI, w_b inertial angular velocity in body axes
+[rad/s], m mass [kg], and `extra`, a PyTree of the vehicle's own states (controller,
+actuators; empty by default).
+
+Equations (DESIGN.md section 4; seed 000 eqs. 5, 9, 10; MATLAB "Custom Variable Mass 6DOF"):
+    r_i'  = v_i
+    v_i'  = C_ib F_b / m + g_i(r_i)
+    q_ib' = 1/2 q_ib (x) [0, w_b] + k (1 - |q|^2) q_ib          (norm-stabilised)
+    w_b'  = J^-1 (M_b - w_b x (J w_b) - J_dot w_b),  J_dot = (dJ/dm) m'
+    m'    = m_dot (from the vehicle)
+Air data: v_air_i = v_i - omega_E x r_i - C_ie wind_e, v_air_b = C_bi v_air_i; the body rate
+relative to the air is w_b - C_bi omega_E. F_b and M_b come from the vehicle (aerodynamics,
+propulsion) and M_b is about the current CG.
+
+`evaluate` returns the derivative together with every intermediate quantity (`Diagnostics`);
+`vector_field` keeps only the derivative, so XLA drops the rest from the solver's loop, and
+`trajectory` recomputes the diagnostics from saved states with the same function.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float, PyTree
+
+from launchjax import quaternion as quat
+from launchjax.aero import AirData, air_data
+from launchjax.atmosphere import AtmosphereState
+from launchjax.environment import Environment
+from launchjax.vehicle import AbstractVehicle, Loads
+
+__all__ = ["FlightState", "Diagnostics", "evaluate", "vector_field", "QUATERNION_GAIN"]
+
+QUATERNION_GAIN = 1.0
+"""Gain k [1/s] of the quaternion norm-stabilising term k (1 - |q|^2) q. It pulls |q| back
+to 1 with time constant 1/(2k) without affecting the rotation it represents."""
+
+
+class FlightState(eqx.Module):
+    """The integrated state of one flight (see the module docstring for units and frames)."""
+
+    r_i: Float[Array, "3"]
+    v_i: Float[Array, "3"]
+    q_ib: Float[Array, "4"]
+    w_b: Float[Array, "3"]
+    m: Float[Array, ""]
+    extra: PyTree = eqx.field(default_factory=lambda: jnp.zeros(0))
+
+
+class Diagnostics(eqx.Module):
+    """Everything the vector field computes at one state, for outputs and events."""
+
+    r_e: Float[Array, "3"]  # ECEF position [m]
+    v_e: Float[Array, "3"]  # Earth-relative velocity, ECEF axes [m/s]
+    latitude: Float[Array, ""]  # geodetic [rad]
+    longitude: Float[Array, ""]  # [rad]
+    altitude: Float[Array, ""]  # geodetic height [m]
+    dcm_ne: Float[Array, "3 3"]  # ECEF -> NED
+    dcm_ib: Float[Array, "3 3"]  # body -> ECI
+    atmosphere: AtmosphereState
+    wind_n: Float[Array, "3"]  # wind velocity, NED [m/s]
+    air: AirData
+    gravity_i: Float[Array, "3"]  # gravitational acceleration, ECI [m/s^2]
+    cg_b: Float[Array, "3"]  # CG position in body reference coordinates [m]
+    inertia_b: Float[Array, "3 3"]  # inertia about the CG [kg m^2]
+    loads: Loads
+
+
+def evaluate(
+    t: Float[Array, ""], y: FlightState, vehicle: AbstractVehicle, env: Environment
+) -> tuple[FlightState, Diagnostics]:
+    """The state derivative dy/dt at (t, y) and the diagnostics computed on the way."""
+    c_ei = env.dcm_ei(t)
+    omega_i = env.omega_i()
+    r_e = c_ei @ y.r_i
+    v_rel_i = y.v_i - jnp.cross(omega_i, y.r_i)
+    v_e = c_ei @ v_rel_i
+    lat, lon, h = env.shape.geodetic(r_e)
+    c_ne = env.shape.dcm_ne(lat, lon)
+    atm = env.atmosphere(h)
+    wind_n = env.wind.velocity_ned(h, t)
+    c_ib = quat.dcm_from_quat(y.q_ib)
+    v_air_b = c_ib.T @ (v_rel_i - c_ei.T @ (c_ne.T @ wind_n))
+    w_air_b = y.w_b - c_ib.T @ omega_i
+    air = air_data(v_air_b, atm.density, atm.speed_of_sound, w_air_b, y.w_b)
+
+    massprops = vehicle.mass_properties()
+    cg_b = massprops.cg(y.m)
+    loads = vehicle.loads(t, y, air, cg_b)
+    inertia = massprops.inertia(y.m)
+    inertia_rate = massprops.inertia_rate(y.m, loads.m_dot)
+    g_i = env.gravity.acceleration(y.r_i)
+
+    a_i = c_ib @ loads.force_b / y.m + g_i
+    h_b = inertia @ y.w_b
+    w_dot = jnp.linalg.solve(inertia, loads.moment_b - jnp.cross(y.w_b, h_b) - inertia_rate @ y.w_b)
+    q_dot = quat.quat_derivative(y.q_ib, y.w_b, QUATERNION_GAIN)
+    dy = FlightState(
+        r_i=y.v_i, v_i=a_i, q_ib=q_dot, w_b=w_dot, m=loads.m_dot, extra=loads.extra_dot
+    )
+    diag = Diagnostics(
+        r_e=r_e,
+        v_e=v_e,
+        latitude=lat,
+        longitude=lon,
+        altitude=h,
+        dcm_ne=c_ne,
+        dcm_ib=c_ib,
+        atmosphere=atm,
+        wind_n=wind_n,
+        air=air,
+        gravity_i=g_i,
+        cg_b=cg_b,
+        inertia_b=inertia,
+        loads=loads,
+    )
+    return dy, diag
+
+
+def vector_field(t, y: FlightState, args) -> FlightState:
+    """diffrax vector field: args = (vehicle, env, ...)."""
+    vehicle, env = args[0], args[1]
+    return evaluate(t, y, vehicle, env)[0]
+
+
+def diagnostics(ts, ys: FlightState, vehicle, env) -> Diagnostics:
+    """Diagnostics at saved times ts (n,) and states ys (leading axis n)."""
+    return jax.vmap(lambda t, y: evaluate(t, y, vehicle, env)[1])(ts, ys)

@@ -1,0 +1,106 @@
+"""State-triggered flight events, located by diffrax's root finder.
+
+An event is a scalar condition c(t, y) whose zero crossing marks it (in a chosen direction:
+`direction=True` an up-crossing, `False` a down-crossing, `None` either). The condition sees
+the state and the `Diagnostics` of the vector field (altitude, air data, loads, ...).
+Terminal events end the flight; the others are recorded and the flight goes on. Each event
+fires at most once per flight, and its time and state are reported in the `Trajectory`.
+Event times are differentiable (implicit function theorem through the root finder).
+"""
+
+from __future__ import annotations
+
+import abc
+from collections.abc import Callable
+
+import equinox as eqx
+import jax.numpy as jnp
+
+__all__ = [
+    "AbstractEvent",
+    "GroundImpact",
+    "Apogee",
+    "AltitudeCrossing",
+    "ConditionEvent",
+    "EventRecord",
+]
+
+
+class AbstractEvent(eqx.Module):
+    """A flight event: `condition(t, y, diag)` crosses zero when it happens."""
+
+    name: eqx.AbstractVar[str]
+    terminal: eqx.AbstractVar[bool]
+    direction: eqx.AbstractVar[bool | None]
+
+    @abc.abstractmethod
+    def condition(self, t, y, diag):
+        """Scalar condition; the event is its zero crossing in `direction`."""
+
+
+class GroundImpact(AbstractEvent):
+    """Geodetic altitude falls through `altitude` [m] (default 0): terminal."""
+
+    altitude: float = 0.0
+    name: str = eqx.field(static=True, default="ground_impact")
+    terminal: bool = eqx.field(static=True, default=True)
+    direction: bool | None = eqx.field(static=True, default=False)
+
+    def condition(self, t, y, diag):
+        return diag.altitude - self.altitude
+
+
+class Apogee(AbstractEvent):
+    """The geodetic altitude rate falls through zero (highest point): not terminal."""
+
+    name: str = eqx.field(static=True, default="apogee")
+    terminal: bool = eqx.field(static=True, default=False)
+    direction: bool | None = eqx.field(static=True, default=False)
+
+    def condition(self, t, y, diag):
+        return -(diag.dcm_ne @ diag.v_e)[2]
+
+
+class AltitudeCrossing(AbstractEvent):
+    """The geodetic altitude crosses `altitude` [m] in `direction` (True: climbing)."""
+
+    altitude: float
+    name: str = eqx.field(static=True)
+    terminal: bool = eqx.field(static=True)
+    direction: bool | None = eqx.field(static=True)
+
+    def __init__(self, altitude, name="altitude_crossing", terminal=False, direction=True):
+        self.altitude, self.name, self.terminal, self.direction = (
+            altitude,
+            name,
+            terminal,
+            direction,
+        )
+
+    def condition(self, t, y, diag):
+        return diag.altitude - self.altitude
+
+
+class ConditionEvent(AbstractEvent):
+    """A user event: `fn(t, y, diag) -> scalar` crossing zero in `direction`."""
+
+    fn: Callable = eqx.field(static=True)
+    name: str = eqx.field(static=True)
+    terminal: bool = eqx.field(static=True)
+    direction: bool | None = eqx.field(static=True)
+
+    def __init__(self, fn, name="condition", terminal=False, direction=None):
+        if not callable(fn):
+            raise ValueError(f"fn must be callable, got {fn!r}")
+        self.fn, self.name, self.terminal, self.direction = fn, name, terminal, direction
+
+    def condition(self, t, y, diag):
+        return jnp.asarray(self.fn(t, y, diag), dtype=float)
+
+
+class EventRecord(eqx.Module):
+    """Whether an event happened, and its time [s] and state (the final state if it did not)."""
+
+    occurred: jnp.ndarray
+    t: jnp.ndarray
+    state: object

@@ -1,0 +1,125 @@
+"""Mass properties: centre of mass and inertia tensor as functions of the current mass.
+
+Positions are body-axis coordinates [m] of a point relative to the vehicle's fixed body
+reference point (the origin of the structural frame, e.g. the nose tip or the base); the
+dynamics' body frame has its origin at the current CG. Inertia tensors [kg m^2] are about the
+CG, in body axes.
+
+The rate of change of the inertia tensor is J_dot = (dJ/dm) m_dot, evaluated exactly with
+`jax.jvp` of `inertia(m)` (never finite differences), so any smooth law, including tables,
+gives the exact J_dot.
+"""
+
+from __future__ import annotations
+
+import abc
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Float
+
+from launchjax.numerics import check_finite, check_positive, check_shape
+
+__all__ = [
+    "AbstractMassProperties",
+    "RigidMassProperties",
+    "LinearMassProperties",
+    "inertia_matrix",
+]
+
+
+def inertia_matrix(inertia: ArrayLike, name: str = "inertia") -> Array:
+    """A (3, 3) inertia tensor from a (3,) diagonal or a full (3, 3) symmetric tensor."""
+    inertia = jnp.asarray(inertia, dtype=float)
+    if inertia.shape == (3,):
+        check_positive(name, inertia)
+        return jnp.diag(inertia)
+    check_shape(name, inertia, (3, 3))
+    check_finite(name, inertia)
+    return inertia
+
+
+class AbstractMassProperties(eqx.Module):
+    """Centre of mass and inertia tensor as functions of the current total mass m [kg]."""
+
+    @abc.abstractmethod
+    def cg(self, m: Float[ArrayLike, ""]) -> Float[Array, "3"]:
+        """CG position [m], body axes, relative to the body reference point."""
+
+    @abc.abstractmethod
+    def inertia(self, m: Float[ArrayLike, ""]) -> Float[Array, "3 3"]:
+        """Inertia tensor about the CG [kg m^2], body axes."""
+
+    def inertia_rate(self, m: Float[ArrayLike, ""], m_dot: Float[ArrayLike, ""]) -> Array:
+        """J_dot = (dJ/dm) m_dot [kg m^2/s], exact (forward-mode derivative of `inertia`)."""
+        m = jnp.asarray(m, dtype=float)
+        _, j_dot = jax.jvp(self.inertia, (m,), (jnp.asarray(m_dot, dtype=float),))
+        return j_dot
+
+
+class RigidMassProperties(AbstractMassProperties):
+    """Constant CG and inertia (a rigid body of fixed mass distribution).
+
+    Args:
+        inertia: (3,) principal moments or (3, 3) tensor about the CG [kg m^2], body axes.
+        cg: CG position [m] relative to the body reference point (default the origin).
+    """
+
+    inertia_b: Float[Array, "3 3"]
+    cg_b: Float[Array, "3"]
+
+    def __init__(self, inertia: ArrayLike, cg: ArrayLike = (0.0, 0.0, 0.0)):
+        self.inertia_b = inertia_matrix(inertia)
+        cg = jnp.asarray(cg, dtype=float)
+        check_shape("cg", cg, (3,))
+        check_finite("cg", cg)
+        self.cg_b = cg
+
+    def cg(self, m):
+        return self.cg_b
+
+    def inertia(self, m):
+        return self.inertia_b + 0.0 * jnp.asarray(m)
+
+
+class LinearMassProperties(AbstractMassProperties):
+    """CG and inertia linear in mass between an empty and a full state.
+
+    With s = (m - m_empty) / (m_full - m_empty) (propellant fraction, not clipped so the
+    derivative stays exact), cg(m) = cg_empty + s (cg_full - cg_empty) and likewise for J.
+
+    Args:
+        m_empty, m_full: masses [kg] of the two states, m_full > m_empty > 0.
+        cg_empty, cg_full: CG positions [m], body axes, from the body reference point.
+        inertia_empty, inertia_full: (3,) or (3, 3) inertia about the respective CG [kg m^2].
+    """
+
+    m_empty: Float[Array, ""]
+    m_full: Float[Array, ""]
+    cg_empty: Float[Array, "3"]
+    cg_full: Float[Array, "3"]
+    inertia_empty: Float[Array, "3 3"]
+    inertia_full: Float[Array, "3 3"]
+
+    def __init__(self, m_empty, m_full, cg_empty, cg_full, inertia_empty, inertia_full):
+        check_positive("m_empty", m_empty)
+        check_positive("m_full - m_empty", jnp.asarray(m_full) - jnp.asarray(m_empty))
+        self.m_empty = jnp.asarray(m_empty, dtype=float)
+        self.m_full = jnp.asarray(m_full, dtype=float)
+        for name, v in (("cg_empty", cg_empty), ("cg_full", cg_full)):
+            check_shape(name, v, (3,))
+            check_finite(name, v)
+        self.cg_empty = jnp.asarray(cg_empty, dtype=float)
+        self.cg_full = jnp.asarray(cg_full, dtype=float)
+        self.inertia_empty = inertia_matrix(inertia_empty, "inertia_empty")
+        self.inertia_full = inertia_matrix(inertia_full, "inertia_full")
+
+    def _fraction(self, m):
+        return (jnp.asarray(m) - self.m_empty) / (self.m_full - self.m_empty)
+
+    def cg(self, m):
+        return self.cg_empty + self._fraction(m) * (self.cg_full - self.cg_empty)
+
+    def inertia(self, m):
+        return self.inertia_empty + self._fraction(m) * (self.inertia_full - self.inertia_empty)

@@ -1,0 +1,290 @@
+"""`simulate`: integrate one flight with diffrax; pure, so jit/vmap/grad compose with it.
+
+The solve is a fixed number of diffrax segments run by `lax.scan` (one per non-terminal event
+plus one): each segment integrates until any not-yet-fired event occurs or t1 is reached, the
+event's time and state are recorded, and the next segment continues from there. A terminal
+event (or a solver failure) ends the flight; the remaining segments are empty. Output times
+`ts` are saved from whichever segment covers them; times after a terminal event are marked
+invalid in `Trajectory.valid` and hold the final state.
+
+Error control is absolute, per state component, in physical units (`Tolerance`): a step is
+accepted when the RMS over all components of (local error / tolerance) is below 1, so the
+ECI position (~6.4e6 m) is controlled in metres, not relative to its magnitude.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+
+from launchjax.dynamics import FlightState, evaluate, vector_field
+from launchjax.environment import Environment
+from launchjax.events import AbstractEvent, EventRecord, GroundImpact
+from launchjax.numerics import check_finite, check_option, is_concrete, require_x64
+from launchjax.trajectory import FlightStatus, Trajectory
+from launchjax.vehicle import AbstractVehicle
+
+__all__ = ["simulate", "Tolerance", "SOLVERS"]
+
+SOLVERS = {
+    "tsit5": diffrax.Tsit5,
+    "dopri5": diffrax.Dopri5,
+    "dopri8": diffrax.Dopri8,
+    "bosh3": diffrax.Bosh3,
+    "heun": diffrax.Heun,
+    "euler": diffrax.Euler,
+}
+"""Solver names accepted by `simulate` (Euler and Heun only with a fixed step `dt`)."""
+
+
+class Tolerance(eqx.Module):
+    """Absolute local-error tolerances per state component, in physical units.
+
+    Args:
+        position: ECI position [m]. velocity: inertial velocity [m/s].
+        attitude: quaternion components [-]. rate: body rates [rad/s]. mass: [kg].
+        extra: the vehicle's extra states (their own units).
+    """
+
+    position: float = 1e-4
+    velocity: float = 1e-7
+    attitude: float = 1e-9
+    rate: float = 1e-9
+    mass: float = 1e-6
+    extra: float = 1e-8
+
+    def scaled(self, factor: float) -> Tolerance:
+        """All tolerances multiplied by `factor` (looser > 1, tighter < 1)."""
+        return jax.tree.map(lambda x: x * factor, self)
+
+    def norm(self, err: FlightState):
+        """RMS of the component errors divided by their tolerances."""
+        scaled = FlightState(
+            r_i=err.r_i / self.position,
+            v_i=err.v_i / self.velocity,
+            q_ib=err.q_ib / self.attitude,
+            w_b=err.w_b / self.rate,
+            m=err.m / self.mass,
+            extra=jax.tree.map(lambda e: e / self.extra, err.extra),
+        )
+        return optx.rms_norm(scaled)
+
+
+def _validate(y0, t0, t1, ts, solver, dt, max_steps, events):
+    check_option("solver", solver, set(SOLVERS))
+    if solver in ("euler", "heun") and dt is None:
+        raise ValueError(f"solver={solver!r} has no error estimate: give a fixed step dt")
+    if not isinstance(max_steps, int) or max_steps < 1:
+        raise ValueError(f"max_steps must be a positive int, got {max_steps!r}")
+    for name, value in (("t0", t0), ("t1", t1), ("dt", dt)):
+        if value is not None:
+            check_finite(name, value)
+    if is_concrete((t0, t1)) and not float(t1) > float(t0):
+        raise ValueError(f"t1 must be > t0, got t0={t0}, t1={t1}")
+    if dt is not None and is_concrete(dt) and not float(dt) > 0:
+        raise ValueError(f"dt must be > 0, got {dt}")
+    if is_concrete((ts, t0, t1)) and ts is not None:
+        ts_np = np.asarray(ts)
+        if ts_np.ndim != 1 or ts_np.size == 0:
+            raise ValueError(f"ts must be a non-empty 1-D array of times, got shape {ts_np.shape}")
+        if np.any(np.diff(ts_np) < 0) or ts_np[0] < float(t0) or ts_np[-1] > float(t1):
+            raise ValueError(f"ts must be non-decreasing within [t0, t1] = [{t0}, {t1}]")
+    names = [e.name for e in events]
+    if not all(isinstance(e, AbstractEvent) for e in events):
+        raise ValueError("events must be AbstractEvent instances")
+    if len(set(names)) != len(names):
+        raise ValueError(f"event names must be unique, got {names}")
+    for name, leaf in zip(("r_i", "v_i", "q_ib", "w_b", "m"), (y0.r_i, y0.v_i, y0.q_ib, y0.w_b, y0.m)):
+        check_finite(f"y0.{name}", leaf)
+
+
+def simulate(
+    vehicle: AbstractVehicle,
+    env: Environment,
+    y0: FlightState,
+    *,
+    t1,
+    t0=0.0,
+    ts=None,
+    events: Sequence[AbstractEvent] = (GroundImpact(),),
+    solver: str = "tsit5",
+    tolerance: Tolerance = Tolerance(),
+    dt=None,
+    dt0=None,
+    max_steps: int = 16384,
+    jump_ts=None,
+    adjoint: diffrax.AbstractAdjoint = diffrax.RecursiveCheckpointAdjoint(),
+) -> Trajectory:
+    """Integrate a flight from (t0, y0) to t1 or a terminal event.
+
+    Args:
+        vehicle: the vehicle (mass properties and loads).
+        env: the environment (Earth, gravity, atmosphere, wind).
+        y0: initial `FlightState` (see `initial_state`).
+        t1, t0: final and initial times [s].
+        ts: output times [s], non-decreasing within [t0, t1] (default 201 equally spaced).
+        events: events to detect; terminal ones end the flight (default: ground impact).
+        solver: one of `SOLVERS`.
+        tolerance: per-component absolute error tolerances (adaptive stepping).
+        dt: fixed step [s]; when given, no adaptive step control.
+        dt0: initial step for adaptive stepping (default: chosen by diffrax).
+        max_steps: maximum steps per segment; reaching it gives status `max_steps`.
+        jump_ts: known discontinuity times of the vector field [s] (stepped to exactly).
+        adjoint: diffrax adjoint for reverse-mode gradients (default checkpointed);
+            `diffrax.ForwardMode()` for forward-mode (jvp/jacfwd) use.
+
+    Returns:
+        A `Trajectory` with saved states, events, status and step counts.
+    """
+    require_x64()
+    events = tuple(events)
+    _validate(y0, t0, t1, ts, solver, dt, max_steps, events)
+    t0 = jnp.asarray(t0, dtype=float)
+    t1 = jnp.asarray(t1, dtype=float)
+    ts = jnp.linspace(t0, t1, 201) if ts is None else jnp.asarray(ts, dtype=float)
+
+    if dt is None:
+        controller = diffrax.PIDController(rtol=0.0, atol=1.0, norm=tolerance.norm)
+    else:
+        controller = diffrax.ConstantStepSize()
+        dt0 = dt
+    if jump_ts is not None:
+        controller = diffrax.ClipStepSizeController(controller, jump_ts=jump_ts)
+
+    n_events = len(events)
+    terminal = jnp.array([e.terminal for e in events], dtype=bool)
+    n_segments = 1 + sum(not e.terminal for e in events)
+    event = _diffrax_event(events) if n_events else None
+    solver_obj = SOLVERS[solver]()
+    term = diffrax.ODETerm(vector_field)
+
+    def segment(carry, _):
+        t_start, y, fired, done, ev_t, ev_y, status = carry
+        t_begin = jnp.where(done, t1, t_start)
+        saveat = diffrax.SaveAt(
+            subs=[diffrax.SubSaveAt(ts=jnp.clip(ts, t_begin, t1)), diffrax.SubSaveAt(t1=True)]
+        )
+        sol = diffrax.diffeqsolve(
+            term,
+            solver_obj,
+            t_begin,
+            t1,
+            dt0,
+            y,
+            args=(vehicle, env, fired),
+            saveat=saveat,
+            stepsize_controller=controller,
+            event=event,
+            max_steps=max_steps,
+            throw=False,
+            adjoint=adjoint,
+        )
+        t_end = sol.ts[1][0]
+        y_end = jax.tree.map(lambda a: a[0], sol.ys[1])
+        if n_events:
+            mask = jnp.stack([jnp.asarray(m) for m in sol.event_mask]) & ~done
+        else:
+            mask = jnp.zeros((0,), dtype=bool)
+        ev_t = jnp.where(mask, t_end, ev_t)
+        ev_y = jax.tree.map(
+            lambda old, new: jnp.where(mask.reshape((-1,) + (1,) * new.ndim), new, old),
+            ev_y,
+            y_end,
+        )
+        seg_status = _status(sol.result, y_end)
+        ok = diffrax.is_okay(sol.result) & (seg_status != FlightStatus.nonfinite.value)
+        new_done = done | jnp.any(mask & terminal) | (t_end >= t1) | ~ok
+        status = jnp.where(done, status, seg_status)
+        active = ~done
+        t_start = jnp.where(done, t_start, t_end)
+        y = jax.tree.map(lambda old, new: jnp.where(done, old, new), y, y_end)
+        out = (sol.ys[0], t_begin, t_end, active, sol.stats["num_steps"] * active)
+        return (t_start, y, fired | mask, new_done, ev_t, ev_y, status), out
+
+    ev_y0 = jax.tree.map(lambda a: jnp.broadcast_to(a, (n_events,) + jnp.shape(a)), y0)
+    carry0 = (
+        t0,
+        y0,
+        jnp.zeros((n_events,), dtype=bool),
+        jnp.asarray(False),
+        jnp.full((n_events,), jnp.inf),
+        ev_y0,
+        jnp.asarray(FlightStatus.ok.value),
+    )
+    (t_final, y_final, fired, _, ev_t, ev_y, status), outs = jax.lax.scan(
+        segment, carry0, None, length=n_segments
+    )
+    seg_ys, seg_t0, seg_t1, seg_active, seg_steps = outs
+    covers = seg_active[:, None] & (seg_t0[:, None] <= ts) & (ts <= seg_t1[:, None])
+    valid = jnp.any(covers, axis=0)
+    pick = jnp.argmax(covers, axis=0)
+    cols = jnp.arange(ts.shape[0])
+    ys = jax.tree.map(
+        lambda seg, fin: jnp.where(
+            valid.reshape((-1,) + (1,) * fin.ndim), seg[pick, cols], fin[None]
+        ),
+        seg_ys,
+        y_final,
+    )
+    records = {
+        e.name: EventRecord(
+            occurred=fired[k],
+            t=jnp.where(fired[k], ev_t[k], t_final),
+            state=jax.tree.map(lambda a, f: jnp.where(fired[k], a[k], f), ev_y, y_final),
+        )
+        for k, e in enumerate(events)
+    }
+    return Trajectory(
+        ts=ts,
+        ys=ys,
+        valid=valid,
+        t_final=t_final,
+        y_final=y_final,
+        events=records,
+        status=status,
+        num_steps=jnp.sum(seg_steps),
+        vehicle=vehicle,
+        env=env,
+    )
+
+
+def _diffrax_event(events):
+    def make(k, ev):
+        def cond(t, y, args, **kwargs):
+            vehicle, env, fired = args
+            diag = evaluate(t, y, vehicle, env)[1]
+            return jnp.where(fired[k], 1.0, ev.condition(t, y, diag))
+
+        return cond
+
+    return diffrax.Event(
+        cond_fn=[make(k, e) for k, e in enumerate(events)],
+        root_finder=optx.Newton(rtol=1e-12, atol=1e-12),
+        direction=[e.direction for e in events],
+    )
+
+
+def _status(result, y_end):
+    finite = jnp.all(
+        jnp.stack([jnp.all(jnp.isfinite(leaf)) for leaf in jax.tree.leaves(y_end)])
+    )
+    code = jnp.where(
+        result == diffrax.RESULTS.successful,
+        FlightStatus.ok.value,
+        jnp.where(
+            result == diffrax.RESULTS.event_occurred,
+            FlightStatus.event.value,
+            jnp.where(
+                result == diffrax.RESULTS.max_steps_reached,
+                FlightStatus.max_steps.value,
+                FlightStatus.solver_failed.value,
+            ),
+        ),
+    )
+    return jnp.where(finite, code, FlightStatus.nonfinite.value)

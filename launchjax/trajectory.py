@@ -1,0 +1,146 @@
+"""`Trajectory`: the result of a flight, and derived quantities recomputed from saved states.
+
+Nothing is appended during integration: every derived channel is a pure function of the saved
+times and states (the vector field's own `evaluate`, vmapped over time), so it is exactly what
+the integrator saw. Channel names carry their unit as a suffix (`altitude_m`, `mach`,
+`qbar_pa`, `alpha_rad`, ...).
+"""
+
+from __future__ import annotations
+
+import enum
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Bool, Float, Int
+
+from launchjax import quaternion as quat
+from launchjax.dynamics import Diagnostics, FlightState, diagnostics
+
+__all__ = ["FlightStatus", "Trajectory", "channels"]
+
+
+class FlightStatus(enum.IntEnum):
+    """Per-flight status code (an int array under vmap)."""
+
+    ok = 0  # reached t1
+    event = 1  # ended by a terminal event
+    max_steps = 2  # the solver hit max_steps
+    solver_failed = 3  # any other solver failure (step size, root finding, ...)
+    nonfinite = 4  # NaN or infinity in the state
+
+
+class Trajectory(eqx.Module):
+    """A flight: saved times and states, events, status, and the models that produced it.
+
+    Attributes:
+        ts: output times [s], (n,).
+        ys: `FlightState` with leading axis n.
+        valid: (n,) True where the flight had reached ts (False after a terminal event).
+        t_final, y_final: time [s] and state at the end of the flight.
+        events: name -> `EventRecord` (occurred, t, state).
+        status: `FlightStatus` code.
+        num_steps: accepted + rejected solver steps.
+        vehicle, env: the models (for derived quantities).
+    """
+
+    ts: Float[Array, " n"]
+    ys: FlightState
+    valid: Bool[Array, " n"]
+    t_final: Float[Array, ""]
+    y_final: FlightState
+    events: dict
+    status: Int[Array, ""]
+    num_steps: Int[Array, ""]
+    vehicle: object
+    env: object
+
+    @property
+    def ok(self) -> Bool[Array, ""]:
+        """True when the flight reached t1 or ended by a terminal event."""
+        return (self.status == FlightStatus.ok) | (self.status == FlightStatus.event)
+
+    def status_name(self) -> str:
+        """The status as a word (concrete, unbatched trajectories only)."""
+        return FlightStatus(int(self.status)).name
+
+    def diagnostics(self) -> Diagnostics:
+        """All vector-field intermediates at the saved times (leading axis n)."""
+        return diagnostics(self.ts, self.ys, self.vehicle, self.env)
+
+    def channels(self) -> dict[str, Array]:
+        """Derived channels at the saved times: name (with unit suffix) -> (n,) array."""
+        return channels(self.ts, self.ys, self.diagnostics(), self.env)
+
+    def to_csv(self, path, only_valid: bool = True) -> None:
+        """Write `channels()` as CSV with unit-suffixed column names (pandas.read_csv)."""
+        data = {k: np.asarray(v) for k, v in self.channels().items()}
+        keep = np.asarray(self.valid) if only_valid else np.ones(len(self.ts), bool)
+        names = list(data)
+        table = np.column_stack([data[k][keep] for k in names])
+        np.savetxt(path, table, delimiter=",", header=",".join(names), comments="", fmt="%.12g")
+
+    def to_netcdf(self, path) -> None:
+        """Write `channels()` as NetCDF-3 (xarray.open_dataset, dimension `time_s`)."""
+        from scipy.io import netcdf_file
+
+        data = {k: np.asarray(v, dtype=float) for k, v in self.channels().items()}
+        with netcdf_file(path, "w") as f:
+            f.createDimension("time", len(self.ts))
+            for k, v in data.items():
+                var = f.createVariable(k, "d", ("time",))
+                var[:] = v
+            valid = f.createVariable("valid", "i", ("time",))
+            valid[:] = np.asarray(self.valid, dtype=np.int32)
+            f.status = FlightStatus(int(self.status)).name
+
+
+def channels(ts, ys: FlightState, diag: Diagnostics, env) -> dict[str, Array]:
+    """Named output channels from saved states and their diagnostics (leading axis n)."""
+    v_ned = jnp.einsum("nij,nj->ni", diag.dcm_ne, diag.v_e)
+    c_ei = jax.vmap(env.dcm_ei)(ts)
+    c_nb = diag.dcm_ne @ c_ei @ diag.dcm_ib
+    psi, theta, phi = quat.euler321_from_quat(quat.quat_from_dcm(c_nb))
+    air, atm = diag.air, diag.atmosphere
+    out = {"time_s": ts}
+    for axis, k in zip("xyz", range(3)):
+        out[f"r_eci_{axis}_m"] = ys.r_i[:, k]
+    for axis, k in zip("xyz", range(3)):
+        out[f"v_eci_{axis}_m_s"] = ys.v_i[:, k]
+    for axis, k in zip("xyz", range(3)):
+        out[f"r_ecef_{axis}_m"] = diag.r_e[:, k]
+    for axis, k in zip("ned", range(3)):
+        out[f"v_{axis}_m_s"] = v_ned[:, k]
+    out |= {
+        "altitude_m": diag.altitude,
+        "latitude_rad": diag.latitude,
+        "longitude_rad": diag.longitude,
+        "speed_earth_m_s": jnp.linalg.norm(diag.v_e, axis=-1),
+        "speed_inertial_m_s": jnp.linalg.norm(ys.v_i, axis=-1),
+        "gravity_m_s2": jnp.linalg.norm(diag.gravity_i, axis=-1),
+        "yaw_rad": psi,
+        "pitch_rad": theta,
+        "roll_rad": phi,
+        "p_rad_s": ys.w_b[:, 0],
+        "q_rad_s": ys.w_b[:, 1],
+        "r_rad_s": ys.w_b[:, 2],
+        "mass_kg": ys.m,
+        "density_kg_m3": atm.density,
+        "pressure_pa": atm.pressure,
+        "temperature_k": atm.temperature,
+        "speed_of_sound_m_s": atm.speed_of_sound,
+        "mach": air.mach,
+        "qbar_pa": air.qbar,
+        "airspeed_m_s": air.airspeed,
+        "alpha_rad": air.alpha,
+        "beta_rad": air.beta,
+        "alpha_total_rad": air.alpha_total,
+    }
+    loads = diag.loads
+    for name, vec in (("aero_force", loads.aero_force_b), ("aero_moment", loads.aero_moment_b)):
+        unit = "n" if name == "aero_force" else "n_m"
+        for axis, k in zip("xyz", range(3)):
+            out[f"{name}_b{axis}_{unit}"] = vec[:, k]
+    return out
