@@ -1,0 +1,142 @@
+"""The `launchjax` command line: `run` a scenario, `validate` against NASA's check cases.
+
+    launchjax run [SCENARIO] [-o OUT]    fly a built-in scenario (by name) or a TOML file
+    launchjax validate [-o OUT]          NESC check cases vs the reference simulations
+    launchjax list                       the built-in scenarios
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.resources
+import json
+import pathlib
+import sys
+import time
+
+DEFAULT_SCENARIO = "nesc_06"
+"""Scenario flown by `launchjax run` with no argument."""
+
+
+def builtin_scenarios() -> dict[str, pathlib.Path]:
+    """Built-in scenario name -> path of its TOML file."""
+    root = importlib.resources.files("launchjax") / "data" / "scenarios"
+    return {p.name[: -len(".toml")]: pathlib.Path(str(p)) for p in root.iterdir() if p.name.endswith(".toml")}
+
+
+def _resolve(scenario: str) -> pathlib.Path:
+    path = pathlib.Path(scenario)
+    if path.suffix == ".toml" or path.exists():
+        if not path.exists():
+            raise SystemExit(f"launchjax run: no such scenario file: {scenario}")
+        return path
+    known = builtin_scenarios()
+    if scenario not in known:
+        raise SystemExit(
+            f"launchjax run: unknown scenario {scenario!r}; built-in: {', '.join(sorted(known))} "
+            "(or give a path to a .toml file)"
+        )
+    return known[scenario]
+
+
+def _summary(traj) -> dict:
+    import numpy as np
+
+    ch = {k: np.asarray(v) for k, v in traj.channels().items()}
+    valid = np.asarray(traj.valid)
+    last = np.flatnonzero(valid)[-1]
+    out = {
+        "status": traj.status_name(),
+        "t_final_s": float(traj.t_final),
+        "solver_steps": int(traj.num_steps),
+        "final": {
+            k: float(ch[k][last])
+            for k in (
+                "time_s",
+                "altitude_m",
+                "latitude_rad",
+                "longitude_rad",
+                "speed_earth_m_s",
+                "v_d_m_s",
+                "mach",
+                "qbar_pa",
+            )
+        },
+        "max_qbar_pa": float(ch["qbar_pa"][valid].max()),
+        "events": {
+            name: {"occurred": bool(rec.occurred), "t_s": float(rec.t)}
+            for name, rec in traj.events.items()
+        },
+    }
+    return out
+
+
+def cmd_run(args) -> int:
+    from launchjax.scenario import ScenarioError, load_scenario
+
+    path = _resolve(args.scenario or DEFAULT_SCENARIO)
+    try:
+        scenario = load_scenario(path)
+    except ScenarioError as err:
+        print(f"launchjax run: {err}", file=sys.stderr)
+        return 2
+    out = pathlib.Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    traj = scenario.simulate()
+    traj.ts.block_until_ready()
+    elapsed = time.perf_counter() - start
+    summary = _summary(traj) | {"scenario": str(path), "wall_time_s": elapsed}
+    stem = out / scenario.name
+    traj.to_csv(stem.with_suffix(".csv"))
+    traj.to_netcdf(stem.with_suffix(".nc"))
+    stem.with_suffix(".json").write_text(json.dumps(summary, indent=2) + "\n")
+    fin = summary["final"]
+    print(f"scenario   {scenario.name}  ({path})")
+    print(f"status     {summary['status']}  t_final = {summary['t_final_s']:.3f} s")
+    print(
+        f"final      altitude {fin['altitude_m']:.3f} m, speed {fin['speed_earth_m_s']:.3f} m/s,"
+        f" Mach {fin['mach']:.3f}"
+    )
+    for name, ev in summary["events"].items():
+        when = f"t = {ev['t_s']:.6f} s" if ev["occurred"] else "did not occur"
+        print(f"event      {name}: {when}")
+    print(f"run time   {elapsed:.2f} s (compilation included), {summary['solver_steps']} steps")
+    print(f"wrote      {stem}.csv, {stem}.nc, {stem}.json")
+    return 0 if summary["status"] in ("ok", "event") else 1
+
+
+def cmd_list(args) -> int:
+    from launchjax.scenario import load_scenario
+
+    for name, path in sorted(builtin_scenarios().items()):
+        print(f"{name:24s} {load_scenario(path).title}")
+    return 0
+
+
+def cmd_validate(args) -> int:
+    from launchjax.validate import main as validate_main
+
+    return validate_main(output=args.output, cases=args.cases, plots=not args.no_plots)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="launchjax", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="fly a scenario and write its trajectory")
+    run.add_argument("scenario", nargs="?", help=f"built-in name or TOML path (default {DEFAULT_SCENARIO})")
+    run.add_argument("-o", "--output", default="out", help="output directory (default out/)")
+    run.set_defaults(func=cmd_run)
+    val = sub.add_parser("validate", help="run the NESC check cases against the references")
+    val.add_argument("-o", "--output", default="out/validate", help="output directory")
+    val.add_argument("--cases", nargs="*", default=None, help="case ids, e.g. 01 06 (default all)")
+    val.add_argument("--no-plots", action="store_true", help="skip the comparison plots")
+    val.set_defaults(func=cmd_validate)
+    lst = sub.add_parser("list", help="list the built-in scenarios")
+    lst.set_defaults(func=cmd_list)
+    args = parser.parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

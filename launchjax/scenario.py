@@ -1,0 +1,399 @@
+"""Scenario files: a TOML file that fully describes a flight, validated on load.
+
+Every key carries its unit in its name (`altitude_m`, `latitude_deg`); degrees are accepted at
+this edge only and converted once. Unknown keys, wrong types and out-of-range values raise
+`ScenarioError` naming the key path, the value and what is allowed, before any integration.
+
+Layout (every table but [vehicle] and [initial] optional)::
+
+    [simulation]  t_final_s, t_start_s = 0, output_step_s = 0.1, solver = "tsit5",
+                  tolerance_scale = 1, max_steps = 16384, events = ["ground_impact"]
+    [earth]       shape = "wgs84" | "sphere" | "flat", radius_m, rotation_rate_rad_s
+    [gravity]     model = "zonal" | "j2" | "point_mass" | "uniform", mu_m3_s2, radius_m,
+                  j (list, zonal), j2, g_m_s2 (uniform)
+    [atmosphere]  model = "us76" | "exponential" | "vacuum", density_kg_m3, scale_height_m,
+                  temperature_k
+    [wind]        model = "none" | "constant" | "profile" | "linear_shear", velocity_ned_m_s,
+                  altitudes_m, shear_ned_per_m (1/s), reference_altitude_m
+    [vehicle]     mass_kg, inertia_kg_m2 ([3] or [3][3]), cg_m
+    [[vehicle.aero]] type = "constant_drag" | "rate_damping" | "axisymmetric" | "wind_axis"
+                  and that model's keys (see `_AERO`)
+    [initial]     latitude_deg, longitude_deg, altitude_m, velocity_ned_m_s,
+                  euler_ned_deg (yaw, pitch, roll), body_rates_deg_s,
+                  rates_relative_to = "inertial" | "earth"
+
+The `NESC` presets (`earth.preset = "nesc"`) set the check cases' WGS-84 Earth, mu, J2 and
+rate in one line.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import pathlib
+import tomllib
+from collections.abc import Callable
+
+import numpy as np
+
+from launchjax import aero, atmosphere, gravity, wind
+from launchjax.constants import DEG, NESC_J2, NESC_MU, NESC_OMEGA, WGS84_A, WGS84_MU
+from launchjax.constants import WGS84_OMEGA
+from launchjax.dynamics import FlightState
+from launchjax.environment import EllipsoidEarth, Environment, FlatEarth
+from launchjax.events import Apogee, GroundImpact
+from launchjax.initial import initial_state
+from launchjax.simulate import SOLVERS, Tolerance, simulate
+from launchjax.trajectory import Trajectory
+from launchjax.vehicle import AbstractVehicle, RigidBody
+
+__all__ = ["Scenario", "ScenarioError", "load_scenario", "parse_scenario"]
+
+
+class ScenarioError(ValueError):
+    """An invalid scenario file: names the key, the value and what is allowed."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    """A flight ready to simulate: models, initial state and simulation options."""
+
+    name: str
+    title: str
+    vehicle: AbstractVehicle
+    env: Environment
+    y0: FlightState
+    t0: float
+    t1: float
+    ts: np.ndarray
+    solver: str
+    tolerance: Tolerance
+    max_steps: int
+    events: tuple
+
+    def simulate(self, **overrides) -> Trajectory:
+        """Run the flight (keyword overrides go to `simulate`)."""
+        kwargs = dict(
+            t0=self.t0,
+            t1=self.t1,
+            ts=self.ts,
+            solver=self.solver,
+            tolerance=self.tolerance,
+            max_steps=self.max_steps,
+            events=self.events,
+        )
+        kwargs.update(overrides)
+        return simulate(self.vehicle, self.env, self.y0, **kwargs)
+
+
+class _Table:
+    """A TOML table that hands out typed, range-checked values and rejects unknown keys."""
+
+    def __init__(self, data: dict, path: str):
+        if not isinstance(data, dict):
+            raise ScenarioError(f"[{path}] must be a table, got {data!r}")
+        self.data, self.path, self.used = data, path, set()
+
+    def _key(self, key):
+        return f"{self.path}.{key}" if self.path else key
+
+    def get(self, key, default=dataclasses.MISSING, *, lo=-math.inf, hi=math.inf, strict_lo=False):
+        self.used.add(key)
+        if key not in self.data:
+            if default is dataclasses.MISSING:
+                raise ScenarioError(f"{self._key(key)} is required")
+            return default
+        value = self.data[key]
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ScenarioError(f"{self._key(key)} must be a number, got {value!r}")
+        ok = (value > lo if strict_lo else value >= lo) and value <= hi
+        if not ok or not math.isfinite(value):
+            bound = f"> {lo}" if strict_lo else f">= {lo}"
+            raise ScenarioError(f"{self._key(key)} = {value!r} must be {bound} and <= {hi}")
+        return float(value)
+
+    def vector(self, key, shape, default=dataclasses.MISSING):
+        self.used.add(key)
+        if key not in self.data:
+            if default is dataclasses.MISSING:
+                raise ScenarioError(f"{self._key(key)} is required")
+            return np.asarray(default, dtype=float)
+        try:
+            value = np.asarray(self.data[key], dtype=float)
+        except (TypeError, ValueError):
+            raise ScenarioError(f"{self._key(key)} must be numbers, got {self.data[key]!r}")
+        if any(want is not None and got != want for got, want in zip(value.shape, shape)) or (
+            value.ndim != len(shape)
+        ):
+            want = "x".join("n" if d is None else str(d) for d in shape)
+            raise ScenarioError(f"{self._key(key)} must be a {want} array, got shape {value.shape}")
+        if not np.all(np.isfinite(value)):
+            raise ScenarioError(f"{self._key(key)} must be finite, got {value.tolist()}")
+        return value
+
+    def choice(self, key, allowed, default=dataclasses.MISSING):
+        self.used.add(key)
+        if key not in self.data:
+            if default is dataclasses.MISSING:
+                raise ScenarioError(f"{self._key(key)} is required (one of {sorted(allowed)})")
+            return default
+        value = self.data[key]
+        if value not in allowed:
+            raise ScenarioError(f"{self._key(key)} = {value!r} must be one of {sorted(allowed)}")
+        return value
+
+    def text(self, key, default=""):
+        self.used.add(key)
+        value = self.data.get(key, default)
+        if not isinstance(value, str):
+            raise ScenarioError(f"{self._key(key)} must be a string, got {value!r}")
+        return value
+
+    def table(self, key):
+        self.used.add(key)
+        return _Table(self.data.get(key, {}), self._key(key))
+
+    def tables(self, key):
+        self.used.add(key)
+        items = self.data.get(key, [])
+        if not isinstance(items, list):
+            raise ScenarioError(f"{self._key(key)} must be an array of tables ([[{key}]])")
+        return [_Table(item, f"{self._key(key)}[{i}]") for i, item in enumerate(items)]
+
+    def done(self):
+        unknown = set(self.data) - self.used
+        if unknown:
+            raise ScenarioError(
+                f"unknown key(s) {sorted(unknown)} in [{self.path or 'top level'}]; "
+                f"allowed: {sorted(self.used)}"
+            )
+
+
+def _earth(t: _Table):
+    preset = t.choice("preset", {"nesc", "wgs84"}, "wgs84")
+    shape_name = t.choice("shape", {"wgs84", "sphere", "flat"}, "wgs84")
+    radius = t.get("radius_m", WGS84_A, lo=0, strict_lo=True)
+    default_rate = NESC_OMEGA if preset == "nesc" else WGS84_OMEGA
+    rate = t.get("rotation_rate_rad_s", 0.0 if shape_name == "flat" else default_rate)
+    if shape_name == "flat" and rate != 0.0:
+        raise ScenarioError(f"earth.rotation_rate_rad_s = {rate} must be 0 for shape 'flat'")
+    shape = {
+        "wgs84": lambda: EllipsoidEarth(),
+        "sphere": lambda: EllipsoidEarth.sphere(radius),
+        "flat": lambda: FlatEarth(radius),
+    }[shape_name]()
+    t.done()
+    return preset, shape, rate
+
+
+def _gravity(t: _Table, preset: str):
+    default = "j2" if preset == "nesc" else "zonal"
+    model = t.choice("model", {"zonal", "j2", "point_mass", "uniform"}, default)
+    mu = t.get("mu_m3_s2", NESC_MU if preset == "nesc" else WGS84_MU, lo=0, strict_lo=True)
+    radius = t.get("radius_m", WGS84_A, lo=0, strict_lo=True)
+    if model == "zonal":
+        j = t.vector("j", (None,), gravity.ZonalGravity.wgs84().j)
+        out = gravity.ZonalGravity(mu=mu, radius=radius, j=j)
+    elif model == "j2":
+        j2 = t.get("j2", NESC_J2 if preset == "nesc" else gravity.J2Gravity().j2)
+        out = gravity.J2Gravity(mu=mu, radius=radius, j2=j2)
+    elif model == "point_mass":
+        out = gravity.PointMassGravity(mu=mu)
+    else:
+        g = t.get("g_m_s2", 9.80665, lo=0, strict_lo=True)
+        out = gravity.UniformGravity(g=g, direction=(-1.0, 0.0, 0.0))
+    t.done()
+    return out
+
+
+def _atmosphere(t: _Table):
+    model = t.choice("model", {"us76", "exponential", "vacuum"}, "us76")
+    if model == "us76":
+        out = atmosphere.USStandardAtmosphere1976()
+    elif model == "vacuum":
+        out = atmosphere.Vacuum()
+    else:
+        out = atmosphere.ExponentialAtmosphere(
+            rho0=t.get("density_kg_m3", 1.225, lo=0, strict_lo=True),
+            scale_height=t.get("scale_height_m", 8500.0, lo=0, strict_lo=True),
+            temperature=t.get("temperature_k", 288.15, lo=0, strict_lo=True),
+        )
+    t.done()
+    return out
+
+
+def _wind(t: _Table):
+    model = t.choice("model", {"none", "constant", "profile", "linear_shear"}, "none")
+    if model == "none":
+        out = wind.NoWind()
+    elif model == "constant":
+        out = wind.ConstantWind(t.vector("velocity_ned_m_s", (3,)))
+    elif model == "profile":
+        h = t.vector("altitudes_m", (None,))
+        out = wind.WindProfile(h, t.vector("velocity_ned_m_s", (len(h), 3)))
+    else:
+        out = wind.LinearShearWind(
+            t.vector("velocity_ned_m_s", (3,)),
+            t.vector("shear_ned_per_m", (3,)),
+            t.get("reference_altitude_m", 0.0),
+        )
+    t.done()
+    return out
+
+
+def _constant_drag(t):
+    return aero.ConstantDrag(t.get("cd", lo=0), t.get("area_m2", lo=0, strict_lo=True))
+
+
+def _rate_damping(t):
+    return aero.RateDamping(
+        area=t.get("area_m2", lo=0, strict_lo=True),
+        span=t.get("span_m", lo=0, strict_lo=True),
+        chord=t.get("chord_m", lo=0, strict_lo=True),
+        clp=t.get("clp_per_rad"),
+        cmq=t.get("cmq_per_rad"),
+        cnr=t.get("cnr_per_rad"),
+        v_min=t.get("min_airspeed_m_s", 0.1524, lo=0, strict_lo=True),
+        inertial_rate=t.choice("rate", {"air", "inertial"}, "air") == "inertial",
+    )
+
+
+def _axisymmetric(t):
+    mach = t.vector("mach", (None,))
+    alpha = t.vector("alpha_total_deg", (None,)) * DEG
+    shape = (len(mach), len(alpha))
+    return aero.AxisymmetricTables(
+        mach=mach,
+        alpha_total=alpha,
+        ca=t.vector("ca", shape),
+        cn=t.vector("cn", shape),
+        x_cp=t.vector("x_cp_m", (len(mach),)),
+        area=t.get("area_m2", lo=0, strict_lo=True),
+    )
+
+
+def _wind_axis(t):
+    alpha = t.vector("alpha_deg", (None,)) * DEG
+    beta = t.vector("beta_deg", (None,)) * DEG
+    mach = t.vector("mach", (None,))
+    shape = (len(alpha), len(beta), len(mach))
+    names = ("cl", "cd", "cy", "cll", "cm", "cn")
+    return aero.WindAxisTables(
+        alpha,
+        beta,
+        mach,
+        *(t.vector(n, shape) for n in names),
+        area=t.get("area_m2", lo=0, strict_lo=True),
+        span=t.get("span_m", lo=0, strict_lo=True),
+        chord=t.get("chord_m", lo=0, strict_lo=True),
+        r_ref=t.vector("reference_point_m", (3,), (0.0, 0.0, 0.0)),
+    )
+
+
+_AERO: dict[str, Callable] = {
+    "constant_drag": _constant_drag,
+    "rate_damping": _rate_damping,
+    "axisymmetric": _axisymmetric,
+    "wind_axis": _wind_axis,
+}
+
+
+def _vehicle(t: _Table):
+    mass = t.get("mass_kg", lo=0, strict_lo=True)
+    raw_inertia = np.asarray(t.data.get("inertia_kg_m2", []), dtype=float)
+    shape = (3, 3) if raw_inertia.ndim == 2 else (3,)
+    inertia = t.vector("inertia_kg_m2", shape)
+    cg = t.vector("cg_m", (3,), (0.0, 0.0, 0.0))
+    parts = []
+    for part in t.tables("aero"):
+        kind = part.choice("type", set(_AERO))
+        parts.append(_AERO[kind](part))
+        part.done()
+    model = aero.NoAerodynamics() if not parts else (
+        parts[0] if len(parts) == 1 else aero.CompositeAerodynamics(*parts)
+    )
+    t.done()
+    try:
+        return RigidBody(mass, inertia, model, cg)
+    except ValueError as err:
+        raise ScenarioError(f"vehicle: {err}") from err
+
+
+def _initial(t: _Table, env: Environment, mass: float, t0: float):
+    lat = t.get("latitude_deg", lo=-90, hi=90) * DEG
+    lon = t.get("longitude_deg", lo=-360, hi=360) * DEG
+    h = t.get("altitude_m", lo=-1e4, hi=1e8)
+    y0 = initial_state(
+        env,
+        latitude=lat,
+        longitude=lon,
+        altitude=h,
+        mass=mass,
+        velocity_ned=t.vector("velocity_ned_m_s", (3,), (0.0, 0.0, 0.0)),
+        euler_ned=t.vector("euler_ned_deg", (3,), (0.0, 0.0, 0.0)) * DEG,
+        body_rates=t.vector("body_rates_deg_s", (3,), (0.0, 0.0, 0.0)) * DEG,
+        rates_relative_to=t.choice("rates_relative_to", {"inertial", "earth"}, "inertial"),
+        t0=t0,
+    )
+    t.done()
+    return y0
+
+
+def parse_scenario(data: dict, name: str = "scenario") -> Scenario:
+    """A `Scenario` from a parsed TOML document (see the module docstring)."""
+    top = _Table(data, "")
+    title = top.text("title", name)
+    sim = top.table("simulation")
+    t0 = sim.get("t_start_s", 0.0)
+    t1 = sim.get("t_final_s", lo=t0, strict_lo=True)
+    step = sim.get("output_step_s", 0.1, lo=0, strict_lo=True)
+    solver = sim.choice("solver", set(SOLVERS) - {"euler", "heun"}, "tsit5")
+    tol = Tolerance().scaled(sim.get("tolerance_scale", 1.0, lo=0, strict_lo=True))
+    max_steps = int(sim.get("max_steps", 16384, lo=1))
+    sim.used.add("events")
+    event_names = sim.data.get("events", ["ground_impact"])
+    known = {"ground_impact": GroundImpact, "apogee": Apogee}
+    if not isinstance(event_names, list) or any(e not in known for e in event_names):
+        raise ScenarioError(f"simulation.events = {event_names!r}: allowed items {sorted(known)}")
+    sim.done()
+    preset, shape, rate = _earth(top.table("earth"))
+    env = Environment(
+        shape=shape,
+        omega=rate,
+        gravity=_gravity(top.table("gravity"), preset),
+        atmosphere=_atmosphere(top.table("atmosphere")),
+        wind=_wind(top.table("wind")),
+    )
+    vehicle = _vehicle(top.table("vehicle"))
+    y0 = _initial(top.table("initial"), env, float(vehicle.mass), t0)
+    top.done()
+    n = int(round((t1 - t0) / step))
+    ts = np.minimum(t0 + step * np.arange(n + 1), t1)
+    return Scenario(
+        name=name,
+        title=title,
+        vehicle=vehicle,
+        env=env,
+        y0=y0,
+        t0=t0,
+        t1=t1,
+        ts=ts,
+        solver=solver,
+        tolerance=tol,
+        max_steps=max_steps,
+        events=tuple(known[e]() for e in event_names),
+    )
+
+
+def load_scenario(path) -> Scenario:
+    """Read and validate a scenario TOML file."""
+    path = pathlib.Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as err:
+        raise ScenarioError(f"{path}: not valid TOML: {err}") from err
+    try:
+        return parse_scenario(data, name=path.stem)
+    except ScenarioError as err:
+        raise ScenarioError(f"{path}: {err}") from err
+
