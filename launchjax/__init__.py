@@ -1,15 +1,74 @@
 """launchjax: a JAX-accelerated, differentiable 6DOF trajectory engine for launch vehicles.
 
 Importing launchjax turns on JAX's float64 mode (``jax_enable_x64``): ECI positions of
-~6.4e6 m cannot be held in float32. Every public entry point checks that it is still on
-and raises otherwise, so a user never gets silent float32 results.
+~6.4e6 m cannot be held in float32. `simulate` checks that it is still on and raises
+otherwise, so a user never gets silent float32 results.
+
+The public API is what this module re-exports; the submodules `frames`, `quaternion` and
+`numerics` are public as modules (pure functions).
 """
 
 import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
 
-from launchjax import constants as constants  # noqa: E402
-from launchjax import numerics as numerics  # noqa: E402
+from launchjax import constants as constants
+from launchjax import frames as frames
+from launchjax import numerics as numerics
+from launchjax import quaternion as quaternion
+from launchjax.aero import AbstractAerodynamics as AbstractAerodynamics
+from launchjax.aero import AirData as AirData
+from launchjax.aero import AxisymmetricTables as AxisymmetricTables
+from launchjax.aero import CompositeAerodynamics as CompositeAerodynamics
+from launchjax.aero import ConstantDrag as ConstantDrag
+from launchjax.aero import NoAerodynamics as NoAerodynamics
+from launchjax.aero import RateDamping as RateDamping
+from launchjax.aero import WindAxisTables as WindAxisTables
+from launchjax.atmosphere import AbstractAtmosphere as AbstractAtmosphere
+from launchjax.atmosphere import AtmosphereState as AtmosphereState
+from launchjax.atmosphere import ExponentialAtmosphere as ExponentialAtmosphere
+from launchjax.atmosphere import USStandardAtmosphere1976 as USStandardAtmosphere1976
+from launchjax.atmosphere import Vacuum as Vacuum
+from launchjax.dynamics import Diagnostics as Diagnostics
+from launchjax.dynamics import FlightState as FlightState
+from launchjax.dynamics import evaluate as evaluate
+from launchjax.dynamics import vector_field as vector_field
+from launchjax.environment import AbstractEarthShape as AbstractEarthShape
+from launchjax.environment import EllipsoidEarth as EllipsoidEarth
+from launchjax.environment import Environment as Environment
+from launchjax.environment import FlatEarth as FlatEarth
+from launchjax.events import AbstractEvent as AbstractEvent
+from launchjax.events import AltitudeCrossing as AltitudeCrossing
+from launchjax.events import Apogee as Apogee
+from launchjax.events import ConditionEvent as ConditionEvent
+from launchjax.events import EventRecord as EventRecord
+from launchjax.events import GroundImpact as GroundImpact
+from launchjax.frames import WGS84 as WGS84
+from launchjax.frames import Ellipsoid as Ellipsoid
+from launchjax.gravity import AbstractGravity as AbstractGravity
+from launchjax.gravity import J2Gravity as J2Gravity
+from launchjax.gravity import PointMassGravity as PointMassGravity
+from launchjax.gravity import UniformGravity as UniformGravity
+from launchjax.gravity import ZonalGravity as ZonalGravity
+from launchjax.initial import initial_state as initial_state
+from launchjax.massprops import AbstractMassProperties as AbstractMassProperties
+from launchjax.massprops import LinearMassProperties as LinearMassProperties
+from launchjax.massprops import RigidMassProperties as RigidMassProperties
+from launchjax.scenario import Scenario as Scenario
+from launchjax.scenario import ScenarioError as ScenarioError
+from launchjax.scenario import load_scenario as load_scenario
+from launchjax.simulate import SOLVERS as SOLVERS
+from launchjax.simulate import Tolerance as Tolerance
+from launchjax.simulate import simulate as simulate
+from launchjax.trajectory import FlightStatus as FlightStatus
+from launchjax.trajectory import Trajectory as Trajectory
+from launchjax.vehicle import AbstractVehicle as AbstractVehicle
+from launchjax.vehicle import Loads as Loads
+from launchjax.vehicle import RigidBody as RigidBody
+from launchjax.wind import AbstractWind as AbstractWind
+from launchjax.wind import ConstantWind as ConstantWind
+from launchjax.wind import LinearShearWind as LinearShearWind
+from launchjax.wind import NoWind as NoWind
+from launchjax.wind import WindProfile as WindProfile
 
 __version__ = "0.1.0"

@@ -1,8 +1,8 @@
 """The `launchjax` command line: `run` a scenario, `validate` against NASA's check cases.
 
-    launchjax run [SCENARIO] [-o OUT]    fly a built-in scenario (by name) or a TOML file
-    launchjax validate [-o OUT]          NESC check cases vs the reference simulations
-    launchjax list                       the built-in scenarios
+launchjax run [SCENARIO] [-o OUT]    fly a built-in scenario (by name) or a TOML file
+launchjax validate [-o OUT]          NESC check cases vs the reference simulations
+launchjax list                       the built-in scenarios
 """
 
 from __future__ import annotations
@@ -21,7 +21,11 @@ DEFAULT_SCENARIO = "nesc_06"
 def builtin_scenarios() -> dict[str, pathlib.Path]:
     """Built-in scenario name -> path of its TOML file."""
     root = importlib.resources.files("launchjax") / "data" / "scenarios"
-    return {p.name[: -len(".toml")]: pathlib.Path(str(p)) for p in root.iterdir() if p.name.endswith(".toml")}
+    return {
+        p.name[: -len(".toml")]: pathlib.Path(str(p))
+        for p in root.iterdir()
+        if p.name.endswith(".toml")
+    }
 
 
 def _resolve(scenario: str) -> pathlib.Path:
@@ -124,7 +128,9 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="launchjax", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="fly a scenario and write its trajectory")
-    run.add_argument("scenario", nargs="?", help=f"built-in name or TOML path (default {DEFAULT_SCENARIO})")
+    run.add_argument(
+        "scenario", nargs="?", help=f"built-in name or TOML path (default {DEFAULT_SCENARIO})"
+    )
     run.add_argument("-o", "--output", default="out", help="output directory (default out/)")
     run.set_defaults(func=cmd_run)
     val = sub.add_parser("validate", help="run the NESC check cases against the references")

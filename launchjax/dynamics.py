@@ -43,10 +43,10 @@ to 1 with time constant 1/(2k) without affecting the rotation it represents."""
 class FlightState(eqx.Module):
     """The integrated state of one flight (see the module docstring for units and frames)."""
 
-    r_i: Float[Array, "3"]
-    v_i: Float[Array, "3"]
-    q_ib: Float[Array, "4"]
-    w_b: Float[Array, "3"]
+    r_i: Float[Array, 3]
+    v_i: Float[Array, 3]
+    q_ib: Float[Array, 4]
+    w_b: Float[Array, 3]
     m: Float[Array, ""]
     extra: PyTree = eqx.field(default_factory=lambda: jnp.zeros(0))
 
@@ -54,18 +54,18 @@ class FlightState(eqx.Module):
 class Diagnostics(eqx.Module):
     """Everything the vector field computes at one state, for outputs and events."""
 
-    r_e: Float[Array, "3"]  # ECEF position [m]
-    v_e: Float[Array, "3"]  # Earth-relative velocity, ECEF axes [m/s]
+    r_e: Float[Array, 3]  # ECEF position [m]
+    v_e: Float[Array, 3]  # Earth-relative velocity, ECEF axes [m/s]
     latitude: Float[Array, ""]  # geodetic [rad]
     longitude: Float[Array, ""]  # [rad]
     altitude: Float[Array, ""]  # geodetic height [m]
     dcm_ne: Float[Array, "3 3"]  # ECEF -> NED
     dcm_ib: Float[Array, "3 3"]  # body -> ECI
     atmosphere: AtmosphereState
-    wind_n: Float[Array, "3"]  # wind velocity, NED [m/s]
+    wind_n: Float[Array, 3]  # wind velocity, NED [m/s]
     air: AirData
-    gravity_i: Float[Array, "3"]  # gravitational acceleration, ECI [m/s^2]
-    cg_b: Float[Array, "3"]  # CG position in body reference coordinates [m]
+    gravity_i: Float[Array, 3]  # gravitational acceleration, ECI [m/s^2]
+    cg_b: Float[Array, 3]  # CG position in body reference coordinates [m]
     inertia_b: Float[Array, "3 3"]  # inertia about the CG [kg m^2]
     loads: Loads
 

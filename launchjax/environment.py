@@ -46,11 +46,11 @@ class AbstractEarthShape(eqx.Module):
     """Geodetic coordinates of ECEF positions and the local NED axes."""
 
     @abc.abstractmethod
-    def geodetic(self, r_e: Float[Array, "3"]) -> tuple[Array, Array, Array]:
+    def geodetic(self, r_e: Float[Array, 3]) -> tuple[Array, Array, Array]:
         """(latitude [rad], longitude [rad], height [m]) of an ECEF position [m]."""
 
     @abc.abstractmethod
-    def ecef(self, lat, lon, h) -> Float[Array, "3"]:
+    def ecef(self, lat, lon, h) -> Float[Array, 3]:
         """ECEF position [m] of a geodetic point."""
 
     @abc.abstractmethod
@@ -161,6 +161,6 @@ class Environment(eqx.Module):
         """C_ei(t) = R3(Omega(t)), mapping ECI-expressed vectors into ECEF."""
         return frames.dcm_ei(self.rotation_angle(t))
 
-    def omega_i(self) -> Float[Array, "3"]:
+    def omega_i(self) -> Float[Array, 3]:
         """Earth's angular velocity vector [rad/s] (ECI = ECEF components)."""
         return jnp.stack([0.0, 0.0, jnp.asarray(self.omega, dtype=float)])

@@ -14,7 +14,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, ArrayLike, Float
+from jaxtyping import Array, ArrayLike
 
 __all__ = [
     "safe_norm",
@@ -99,9 +99,7 @@ def interp1d(x: ArrayLike, xp: ArrayLike, fp: ArrayLike, smoothing: float = 0.0)
     return y
 
 
-def interp_table(
-    x: ArrayLike, y: ArrayLike, xp: ArrayLike, yp: ArrayLike, fp: ArrayLike
-) -> Array:
+def interp_table(x: ArrayLike, y: ArrayLike, xp: ArrayLike, yp: ArrayLike, fp: ArrayLike) -> Array:
     """Bilinear interpolation of a 2-D table fp[i, j] = f(xp[i], yp[j]), clamped at the edges."""
     x, y = jnp.asarray(x), jnp.asarray(y)
     xp, yp, fp = jnp.asarray(xp), jnp.asarray(yp), jnp.asarray(fp)

@@ -37,8 +37,7 @@ from collections.abc import Callable
 import numpy as np
 
 from launchjax import aero, atmosphere, gravity, wind
-from launchjax.constants import DEG, NESC_J2, NESC_MU, NESC_OMEGA, WGS84_A, WGS84_MU
-from launchjax.constants import WGS84_OMEGA
+from launchjax.constants import DEG, NESC_J2, NESC_MU, NESC_OMEGA, WGS84_A, WGS84_MU, WGS84_OMEGA
 from launchjax.dynamics import FlightState
 from launchjax.environment import EllipsoidEarth, Environment, FlatEarth
 from launchjax.events import Apogee, GroundImpact
@@ -120,8 +119,9 @@ class _Table:
             return np.asarray(default, dtype=float)
         try:
             value = np.asarray(self.data[key], dtype=float)
-        except (TypeError, ValueError):
-            raise ScenarioError(f"{self._key(key)} must be numbers, got {self.data[key]!r}")
+        except (TypeError, ValueError) as err:
+            msg = f"{self._key(key)} must be numbers, got {self.data[key]!r}"
+            raise ScenarioError(msg) from err
         if any(want is not None and got != want for got, want in zip(value.shape, shape)) or (
             value.ndim != len(shape)
         ):
@@ -309,8 +309,10 @@ def _vehicle(t: _Table):
         kind = part.choice("type", set(_AERO))
         parts.append(_AERO[kind](part))
         part.done()
-    model = aero.NoAerodynamics() if not parts else (
-        parts[0] if len(parts) == 1 else aero.CompositeAerodynamics(*parts)
+    model = (
+        aero.NoAerodynamics()
+        if not parts
+        else (parts[0] if len(parts) == 1 else aero.CompositeAerodynamics(*parts))
     )
     t.done()
     try:
@@ -396,4 +398,3 @@ def load_scenario(path) -> Scenario:
         return parse_scenario(data, name=path.stem)
     except ScenarioError as err:
         raise ScenarioError(f"{path}: {err}") from err
-

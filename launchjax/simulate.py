@@ -100,7 +100,9 @@ def _validate(y0, t0, t1, ts, solver, dt, max_steps, events):
         raise ValueError("events must be AbstractEvent instances")
     if len(set(names)) != len(names):
         raise ValueError(f"event names must be unique, got {names}")
-    for name, leaf in zip(("r_i", "v_i", "q_ib", "w_b", "m"), (y0.r_i, y0.v_i, y0.q_ib, y0.w_b, y0.m)):
+    for name, leaf in zip(
+        ("r_i", "v_i", "q_ib", "w_b", "m"), (y0.r_i, y0.v_i, y0.q_ib, y0.w_b, y0.m)
+    ):
         check_finite(f"y0.{name}", leaf)
 
 
@@ -236,7 +238,7 @@ def simulate(
         e.name: EventRecord(
             occurred=fired[k],
             t=jnp.where(fired[k], ev_t[k], t_final),
-            state=jax.tree.map(lambda a, f: jnp.where(fired[k], a[k], f), ev_y, y_final),
+            state=jax.tree.map(lambda a, f, k=k: jnp.where(fired[k], a[k], f), ev_y, y_final),
         )
         for k, e in enumerate(events)
     }
@@ -271,9 +273,7 @@ def _diffrax_event(events):
 
 
 def _status(result, y_end):
-    finite = jnp.all(
-        jnp.stack([jnp.all(jnp.isfinite(leaf)) for leaf in jax.tree.leaves(y_end)])
-    )
+    finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(leaf)) for leaf in jax.tree.leaves(y_end)]))
     code = jnp.where(
         result == diffrax.RESULTS.successful,
         FlightStatus.ok.value,

@@ -28,12 +28,12 @@ __all__ = ["Loads", "AbstractVehicle", "RigidBody"]
 class Loads(eqx.Module):
     """Non-gravitational loads on the vehicle at one state, body axes."""
 
-    force_b: Float[Array, "3"]  # total force [N]
-    moment_b: Float[Array, "3"]  # total moment about the CG [N m]
+    force_b: Float[Array, 3]  # total force [N]
+    moment_b: Float[Array, 3]  # total moment about the CG [N m]
     m_dot: Float[Array, ""]  # mass flow [kg/s] (<= 0)
     extra_dot: PyTree  # derivative of the vehicle's extra states
-    aero_force_b: Float[Array, "3"]  # aerodynamic part of force_b [N]
-    aero_moment_b: Float[Array, "3"]  # aerodynamic part of moment_b [N m]
+    aero_force_b: Float[Array, 3]  # aerodynamic part of force_b [N]
+    aero_moment_b: Float[Array, 3]  # aerodynamic part of moment_b [N m]
 
 
 class AbstractVehicle(eqx.Module):
@@ -44,7 +44,7 @@ class AbstractVehicle(eqx.Module):
         """CG and inertia as functions of mass."""
 
     @abc.abstractmethod
-    def loads(self, t, state, air: AirData, cg_b: Float[Array, "3"]) -> Loads:
+    def loads(self, t, state, air: AirData, cg_b: Float[Array, 3]) -> Loads:
         """Non-gravitational loads at time t [s] and `state` (a `FlightState`)."""
 
     def initial_extra(self) -> PyTree:

@@ -42,7 +42,8 @@ def main() -> None:
         out = DST / (path.stem + ".csv.gz")
         with gzip.open(out, "wt", newline="") as f:
             csv.writer(f).writerows(out_rows)
-        sums.append(f"{hashlib.sha256(path.read_bytes()).hexdigest()}  {path.parent.name}/{path.name}")
+        digest = hashlib.sha256(path.read_bytes()).hexdigest()
+        sums.append(f"{digest}  {path.parent.name}/{path.name}")
         print(out.name, len(out_rows) - 1, "rows")
     (DST / "SOURCE_SHA256SUMS").write_text("\n".join(sums) + "\n")
 
