@@ -70,8 +70,8 @@ class Scenario:
     max_steps: int
     events: tuple
 
-    def simulate(self, **overrides) -> Trajectory:
-        """Run the flight (keyword overrides go to `simulate`)."""
+    def simulate(self, y0: FlightState | None = None, **overrides) -> Trajectory:
+        """Run the flight from `y0` (default the scenario's); keyword overrides go to `simulate`."""
         kwargs = dict(
             t0=self.t0,
             t1=self.t1,
@@ -82,7 +82,7 @@ class Scenario:
             events=self.events,
         )
         kwargs.update(overrides)
-        return simulate(self.vehicle, self.env, self.y0, **kwargs)
+        return simulate(self.vehicle, self.env, self.y0 if y0 is None else y0, **kwargs)
 
 
 class _Table:
