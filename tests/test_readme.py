@@ -1,0 +1,17 @@
+"""The README's worked example runs as written."""
+
+import pathlib
+import re
+
+
+def test_readme_example_runs(tmp_path, monkeypatch):
+    text = (pathlib.Path(__file__).parents[1] / "README.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    assert blocks, "README has no python example"
+    monkeypatch.chdir(tmp_path)
+    namespace: dict = {}
+    exec(compile(blocks[0], "README.md", "exec"), namespace)
+    assert namespace["traj"].status_name() == "ok"
+    assert (tmp_path / "drop.csv").exists() and (tmp_path / "drop.nc").exists()
+    assert namespace["batch"].ys.r_i.shape == (64, 301, 3)
+    assert float(namespace["dh_dcd"]) > 0  # more drag: the sphere falls less far
