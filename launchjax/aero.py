@@ -213,9 +213,21 @@ class AxisymmetricTables(AbstractAerodynamics):
     def loads(self, air, cg_b):
         ca = interp_table(air.mach, air.alpha_total, self.mach, self.alpha_total, self.ca)
         cn = interp_table(air.mach, air.alpha_total, self.mach, self.alpha_total, self.cn)
-        lateral = safe_normalize(air.v_air_b * jnp.array([0.0, 1.0, 1.0]))
+        # Normal force -qbar S C_N e_lat with e_lat = [0, v, w] / (V sin alpha_t), evaluated as
+        # C_N / sin(alpha_t) times [0, v, w] / V so that its derivative stays exact at
+        # alpha_t = 0 (where e_lat is undefined but the force is smooth): there
+        # C_N / sin(alpha_t) -> dC_N/dalpha_t, the first table segment's slope.
+        sin_t = jnp.sin(air.alpha_total)
+        small = sin_t < 1e-8
+        dcn0 = (self.cn[:, 1] - self.cn[:, 0]) / (self.alpha_total[1] - self.alpha_total[0])
+        cn_per_sin = jnp.where(
+            small, interp1d(air.mach, self.mach, dcn0), cn / jnp.where(small, 1.0, sin_t)
+        )
+        moving = air.airspeed > 0
+        lateral = air.v_air_b * jnp.array([0.0, 1.0, 1.0])
+        lateral = jnp.where(moving, lateral / jnp.where(moving, air.airspeed, 1.0), 0.0)
         qs = air.qbar * self.area
-        force = qs * (-ca * jnp.array([1.0, 0.0, 0.0]) - cn * lateral)
+        force = qs * (-ca * jnp.array([1.0, 0.0, 0.0]) - cn_per_sin * lateral)
         r_cp = jnp.stack([interp1d(air.mach, self.mach, self.x_cp), 0.0, 0.0])
         return force, jnp.cross(r_cp - cg_b, force)
 

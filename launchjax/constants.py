@@ -31,12 +31,16 @@ ZONAL_J4 = -1.61962159e-6
 """Fourth zonal harmonic J4 [-] (MATLAB gravityzonal default)."""
 
 # --- NASA NESC 6-DOF check cases (NASA/TM-2015-218675, Appendix A) -------------------------
-NESC_MU = 3.986004801e14
-"""Gravitational parameter of the NESC check cases [m^3/s^2] (1.407644311e16 ft^3/s^2)."""
+# The reference simulations fly the WGS 84 values: the TM's 1.407644311e16 ft^3/s^2 is
+# 3.986004418e14 m^3/s^2 converted with 3.28084 ft/m (as its 20 925 646.995 ft is a), and the
+# references' initial inertial velocity is 7.292115e-5 rad/s x r (not its 4.178073e-3 deg/s).
+NESC_MU = 3.986004418e14
+"""Gravitational parameter of the NESC check cases [m^3/s^2] (= WGS84_MU; the reference sims'
+local gravity, 32.10653595 ft/s^2 at 30 000 ft on the Equator, needs this value)."""
 NESC_J2 = 1.08262982e-3
 """J2 of the NESC check cases [-]."""
-NESC_OMEGA = 7.292113024e-5
-"""Earth rate of the NESC check cases [rad/s] (4.178073e-3 deg/s)."""
+NESC_OMEGA = 7.292115e-5
+"""Earth rate of the NESC check cases [rad/s] (= WGS84_OMEGA, as the reference sims fly it)."""
 
 # --- Standard gravity and the U.S. Standard Atmosphere 1976 (NOAA-S/T 76-1562) -------------
 G0 = 9.80665

@@ -25,15 +25,22 @@ from __future__ import annotations
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, Float, PyTree
+from jaxtyping import Array, ArrayLike, Bool, Float, Int, PyTree
 
 from launchjax import quaternion as quat
-from launchjax.aero import AirData, air_data
-from launchjax.atmosphere import AtmosphereState
-from launchjax.environment import Environment
+from launchjax.aero import air_data
+from launchjax.environment import Conditions, Environment
 from launchjax.vehicle import AbstractVehicle, Loads
 
-__all__ = ["FlightState", "Diagnostics", "evaluate", "vector_field", "QUATERNION_GAIN"]
+__all__ = [
+    "FlightState",
+    "Diagnostics",
+    "conditions",
+    "evaluate",
+    "vector_field",
+    "diagnostics",
+    "QUATERNION_GAIN",
+]
 
 QUATERNION_GAIN = 1.0
 """Gain k [1/s] of the quaternion norm-stabilising term k (1 - |q|^2) q. It pulls |q| back
@@ -51,34 +58,22 @@ class FlightState(eqx.Module):
     extra: PyTree = eqx.field(default_factory=lambda: jnp.zeros(0))
 
 
-class Diagnostics(eqx.Module):
+class Diagnostics(Conditions):
     """Everything the vector field computes at one state, for outputs and events."""
 
-    r_e: Float[Array, 3]  # ECEF position [m]
-    v_e: Float[Array, 3]  # Earth-relative velocity, ECEF axes [m/s]
-    latitude: Float[Array, ""]  # geodetic [rad]
-    longitude: Float[Array, ""]  # [rad]
-    altitude: Float[Array, ""]  # geodetic height [m]
-    dcm_ne: Float[Array, "3 3"]  # ECEF -> NED
-    dcm_ib: Float[Array, "3 3"]  # body -> ECI
-    atmosphere: AtmosphereState
-    wind_n: Float[Array, 3]  # wind velocity, NED [m/s]
-    air: AirData
-    gravity_i: Float[Array, 3]  # gravitational acceleration, ECI [m/s^2]
     cg_b: Float[Array, 3]  # CG position in body reference coordinates [m]
     inertia_b: Float[Array, "3 3"]  # inertia about the CG [kg m^2]
     loads: Loads
+    phase: Int[Array, ""]  # flight-sequence phase
+    held: Bool[Array, ""]  # held to the rotating Earth (on the pad)
 
 
-def evaluate(
-    t: Float[Array, ""], y: FlightState, vehicle: AbstractVehicle, env: Environment
-) -> tuple[FlightState, Diagnostics]:
-    """The state derivative dy/dt at (t, y) and the diagnostics computed on the way."""
+def conditions(t, y: FlightState, env: Environment) -> Conditions:
+    """The environment at the vehicle: geodetic position, atmosphere, wind, air data, gravity."""
     c_ei = env.dcm_ei(t)
     omega_i = env.omega_i()
     r_e = c_ei @ y.r_i
     v_rel_i = y.v_i - jnp.cross(omega_i, y.r_i)
-    v_e = c_ei @ v_rel_i
     lat, lon, h = env.shape.geodetic(r_e)
     c_ne = env.shape.dcm_ne(lat, lon)
     atm = env.atmosphere(h)
@@ -86,47 +81,67 @@ def evaluate(
     c_ib = quat.dcm_from_quat(y.q_ib)
     v_air_b = c_ib.T @ (v_rel_i - c_ei.T @ (c_ne.T @ wind_n))
     w_air_b = y.w_b - c_ib.T @ omega_i
-    air = air_data(v_air_b, atm.density, atm.speed_of_sound, w_air_b, y.w_b)
-
-    massprops = vehicle.mass_properties()
-    cg_b = massprops.cg(y.m)
-    loads = vehicle.loads(t, y, air, cg_b)
-    inertia = massprops.inertia(y.m)
-    inertia_rate = massprops.inertia_rate(y.m, loads.m_dot)
-    g_i = env.gravity.acceleration(y.r_i)
-
-    a_i = c_ib @ loads.force_b / y.m + g_i
-    h_b = inertia @ y.w_b
-    w_dot = jnp.linalg.solve(inertia, loads.moment_b - jnp.cross(y.w_b, h_b) - inertia_rate @ y.w_b)
-    q_dot = quat.quat_derivative(y.q_ib, y.w_b, QUATERNION_GAIN)
-    dy = FlightState(
-        r_i=y.v_i, v_i=a_i, q_ib=q_dot, w_b=w_dot, m=loads.m_dot, extra=loads.extra_dot
-    )
-    diag = Diagnostics(
+    return Conditions(
         r_e=r_e,
-        v_e=v_e,
+        v_e=c_ei @ v_rel_i,
         latitude=lat,
         longitude=lon,
         altitude=h,
         dcm_ne=c_ne,
+        dcm_ei=c_ei,
         dcm_ib=c_ib,
         atmosphere=atm,
         wind_n=wind_n,
-        air=air,
-        gravity_i=g_i,
-        cg_b=cg_b,
-        inertia_b=inertia,
-        loads=loads,
+        air=air_data(v_air_b, atm.density, atm.speed_of_sound, w_air_b, y.w_b),
+        gravity_i=env.gravity.acceleration(y.r_i),
     )
+
+
+def evaluate(
+    t: Float[Array, ""],
+    y: FlightState,
+    vehicle: AbstractVehicle,
+    env: Environment,
+    phase: Int[ArrayLike, ""] = 0,
+) -> tuple[FlightState, Diagnostics]:
+    """The state derivative dy/dt at (t, y) in `phase`, and the diagnostics on the way.
+
+    While the vehicle is held (on the pad) it moves rigidly with the Earth:
+    v_i' = omega_E x (omega_E x r_i) and w_b' = 0 (its mass still flows).
+    """
+    phase = jnp.asarray(phase)
+    cond = conditions(t, y, env)
+    cg_b = vehicle.cg(y.m, phase)
+    loads = vehicle.loads(t, y, cond, cg_b, phase)
+    inertia = vehicle.inertia(y.m, phase)
+    inertia_rate = vehicle.inertia_rate(y.m, loads.m_dot, phase)
+    held = vehicle.held(phase)
+
+    omega_i = env.omega_i()
+    a_free = cond.dcm_ib @ loads.force_b / y.m + cond.gravity_i
+    a_held = jnp.cross(omega_i, jnp.cross(omega_i, y.r_i))
+    h_b = inertia @ y.w_b
+    w_dot = jnp.linalg.solve(inertia, loads.moment_b - jnp.cross(y.w_b, h_b) - inertia_rate @ y.w_b)
+    dy = FlightState(
+        r_i=y.v_i,
+        v_i=jnp.where(held, a_held, a_free),
+        q_ib=quat.quat_derivative(y.q_ib, y.w_b, QUATERNION_GAIN),
+        w_b=jnp.where(held, 0.0, w_dot),
+        m=loads.m_dot,
+        extra=loads.extra_dot,
+    )
+    fields = {f: getattr(cond, f) for f in Conditions.__dataclass_fields__}
+    diag = Diagnostics(**fields, cg_b=cg_b, inertia_b=inertia, loads=loads, phase=phase, held=held)
     return dy, diag
 
 
 def vector_field(t, y: FlightState, args) -> FlightState:
-    """diffrax vector field: args = (vehicle, env, ...)."""
-    vehicle, env = args[0], args[1]
-    return evaluate(t, y, vehicle, env)[0]
+    """diffrax vector field: args = (vehicle, env, phase, ...)."""
+    vehicle, env, phase = args[0], args[1], args[2]
+    return evaluate(t, y, vehicle, env, phase)[0]
 
 
-def diagnostics(ts, ys: FlightState, vehicle, env) -> Diagnostics:
-    """Diagnostics at saved times ts (n,) and states ys (leading axis n)."""
-    return jax.vmap(lambda t, y: evaluate(t, y, vehicle, env)[1])(ts, ys)
+def diagnostics(ts, ys: FlightState, vehicle, env, phases=None) -> Diagnostics:
+    """Diagnostics at saved times ts (n,), states ys (leading axis n) and phases (n,)."""
+    phases = jnp.zeros(ts.shape, dtype=int) if phases is None else phases
+    return jax.vmap(lambda t, y, p: evaluate(t, y, vehicle, env, p)[1])(ts, ys, phases)

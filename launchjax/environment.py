@@ -22,7 +22,13 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from launchjax import frames
-from launchjax.atmosphere import AbstractAtmosphere, USStandardAtmosphere1976, Vacuum
+from launchjax.aero import AirData
+from launchjax.atmosphere import (
+    AbstractAtmosphere,
+    AtmosphereState,
+    USStandardAtmosphere1976,
+    Vacuum,
+)
 from launchjax.constants import NESC_OMEGA, WGS84_A, WGS84_OMEGA
 from launchjax.gravity import (
     AbstractGravity,
@@ -35,6 +41,7 @@ from launchjax.numerics import check_finite, check_positive
 from launchjax.wind import AbstractWind, NoWind
 
 __all__ = [
+    "Conditions",
     "AbstractEarthShape",
     "EllipsoidEarth",
     "FlatEarth",
@@ -164,3 +171,20 @@ class Environment(eqx.Module):
     def omega_i(self) -> Float[Array, 3]:
         """Earth's angular velocity vector [rad/s] (ECI = ECEF components)."""
         return jnp.stack([0.0, 0.0, jnp.asarray(self.omega, dtype=float)])
+
+
+class Conditions(eqx.Module):
+    """The environment as seen from the vehicle at one state (what loads and laws may use)."""
+
+    r_e: Float[Array, 3]  # ECEF position [m]
+    v_e: Float[Array, 3]  # Earth-relative velocity, ECEF axes [m/s]
+    latitude: Float[Array, ""]  # geodetic [rad]
+    longitude: Float[Array, ""]  # [rad]
+    altitude: Float[Array, ""]  # geodetic height [m]
+    dcm_ne: Float[Array, "3 3"]  # ECEF -> NED
+    dcm_ei: Float[Array, "3 3"]  # ECI -> ECEF
+    dcm_ib: Float[Array, "3 3"]  # body -> ECI
+    atmosphere: AtmosphereState
+    wind_n: Float[Array, 3]  # wind velocity, NED [m/s]
+    air: AirData
+    gravity_i: Float[Array, 3]  # gravitational acceleration, ECI [m/s^2]

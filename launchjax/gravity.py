@@ -31,7 +31,7 @@ Constants (SI):
 
 - ``ZonalGravity.wgs84()``: mu = 3.986004418e14 m^3/s^2, a = 6378137 m (NIMA TR8350.2) and
   J2, J3, J4 of MATLAB's Zonal Harmonic Gravity Model block (``gravityzonal`` defaults).
-- ``ZonalGravity.nesc()`` / ``J2Gravity.nesc()``: mu = 3.986004801e14 m^3/s^2, a = 6378137 m,
+- ``ZonalGravity.nesc()`` / ``J2Gravity.nesc()``: mu = 3.986004418e14 m^3/s^2, a = 6378137 m,
   J2 = 1.08262982e-3 of the NASA NESC 6-DOF check cases (NASA/TM-2015-218675, App. A).
 
 All functions broadcast over leading axes of r (shape (..., 3)) and are jit/vmap/grad safe.

@@ -29,7 +29,6 @@ rate in one line.
 from __future__ import annotations
 
 import dataclasses
-import math
 import pathlib
 import tomllib
 from collections.abc import Callable
@@ -37,6 +36,8 @@ from collections.abc import Callable
 import numpy as np
 
 from launchjax import aero, atmosphere, gravity, wind
+from launchjax._toml import ScenarioError
+from launchjax._toml import Table as _Table
 from launchjax.constants import DEG, NESC_J2, NESC_MU, NESC_OMEGA, WGS84_A, WGS84_MU, WGS84_OMEGA
 from launchjax.dynamics import FlightState
 from launchjax.environment import EllipsoidEarth, Environment, FlatEarth
@@ -45,12 +46,9 @@ from launchjax.initial import initial_state
 from launchjax.simulate import SOLVERS, Tolerance, simulate
 from launchjax.trajectory import Trajectory
 from launchjax.vehicle import AbstractVehicle, RigidBody
+from launchjax.vehicle_config import parse_launch_site, parse_launch_vehicle
 
 __all__ = ["Scenario", "ScenarioError", "load_scenario", "parse_scenario"]
-
-
-class ScenarioError(ValueError):
-    """An invalid scenario file: names the key, the value and what is allowed."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -83,90 +81,6 @@ class Scenario:
         )
         kwargs.update(overrides)
         return simulate(self.vehicle, self.env, self.y0 if y0 is None else y0, **kwargs)
-
-
-class _Table:
-    """A TOML table that hands out typed, range-checked values and rejects unknown keys."""
-
-    def __init__(self, data: dict, path: str):
-        if not isinstance(data, dict):
-            raise ScenarioError(f"[{path}] must be a table, got {data!r}")
-        self.data, self.path, self.used = data, path, set()
-
-    def _key(self, key):
-        return f"{self.path}.{key}" if self.path else key
-
-    def get(self, key, default=dataclasses.MISSING, *, lo=-math.inf, hi=math.inf, strict_lo=False):
-        self.used.add(key)
-        if key not in self.data:
-            if default is dataclasses.MISSING:
-                raise ScenarioError(f"{self._key(key)} is required")
-            return default
-        value = self.data[key]
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ScenarioError(f"{self._key(key)} must be a number, got {value!r}")
-        ok = (value > lo if strict_lo else value >= lo) and value <= hi
-        if not ok or not math.isfinite(value):
-            bound = f"> {lo}" if strict_lo else f">= {lo}"
-            raise ScenarioError(f"{self._key(key)} = {value!r} must be {bound} and <= {hi}")
-        return float(value)
-
-    def vector(self, key, shape, default=dataclasses.MISSING):
-        self.used.add(key)
-        if key not in self.data:
-            if default is dataclasses.MISSING:
-                raise ScenarioError(f"{self._key(key)} is required")
-            return np.asarray(default, dtype=float)
-        try:
-            value = np.asarray(self.data[key], dtype=float)
-        except (TypeError, ValueError) as err:
-            msg = f"{self._key(key)} must be numbers, got {self.data[key]!r}"
-            raise ScenarioError(msg) from err
-        if any(want is not None and got != want for got, want in zip(value.shape, shape)) or (
-            value.ndim != len(shape)
-        ):
-            want = "x".join("n" if d is None else str(d) for d in shape)
-            raise ScenarioError(f"{self._key(key)} must be a {want} array, got shape {value.shape}")
-        if not np.all(np.isfinite(value)):
-            raise ScenarioError(f"{self._key(key)} must be finite, got {value.tolist()}")
-        return value
-
-    def choice(self, key, allowed, default=dataclasses.MISSING):
-        self.used.add(key)
-        if key not in self.data:
-            if default is dataclasses.MISSING:
-                raise ScenarioError(f"{self._key(key)} is required (one of {sorted(allowed)})")
-            return default
-        value = self.data[key]
-        if value not in allowed:
-            raise ScenarioError(f"{self._key(key)} = {value!r} must be one of {sorted(allowed)}")
-        return value
-
-    def text(self, key, default=""):
-        self.used.add(key)
-        value = self.data.get(key, default)
-        if not isinstance(value, str):
-            raise ScenarioError(f"{self._key(key)} must be a string, got {value!r}")
-        return value
-
-    def table(self, key):
-        self.used.add(key)
-        return _Table(self.data.get(key, {}), self._key(key))
-
-    def tables(self, key):
-        self.used.add(key)
-        items = self.data.get(key, [])
-        if not isinstance(items, list):
-            raise ScenarioError(f"{self._key(key)} must be an array of tables ([[{key}]])")
-        return [_Table(item, f"{self._key(key)}[{i}]") for i, item in enumerate(items)]
-
-    def done(self):
-        unknown = set(self.data) - self.used
-        if unknown:
-            raise ScenarioError(
-                f"unknown key(s) {sorted(unknown)} in [{self.path or 'top level'}]; "
-                f"allowed: {sorted(self.used)}"
-            )
 
 
 def _earth(t: _Table):
@@ -298,17 +212,25 @@ _AERO: dict[str, Callable] = {
 }
 
 
+def _aero_table(t: _Table):
+    model = _AERO[t.choice("type", set(_AERO))](t)
+    t.done()
+    return model
+
+
 def _vehicle(t: _Table):
+    t.choice("type", {"rigid_body"}, "rigid_body")
     mass = t.get("mass_kg", lo=0, strict_lo=True)
-    raw_inertia = np.asarray(t.data.get("inertia_kg_m2", []), dtype=float)
-    shape = (3, 3) if raw_inertia.ndim == 2 else (3,)
+    try:
+        ndim = np.ndim(np.asarray(t.data.get("inertia_kg_m2", []), dtype=float))
+    except (TypeError, ValueError):
+        ndim = 1  # not numbers: t.vector names the key and the value
+    shape = (3, 3) if ndim == 2 else (3,)
     inertia = t.vector("inertia_kg_m2", shape)
     cg = t.vector("cg_m", (3,), (0.0, 0.0, 0.0))
     parts = []
     for part in t.tables("aero"):
-        kind = part.choice("type", set(_AERO))
-        parts.append(_AERO[kind](part))
-        part.done()
+        parts.append(_aero_table(part))
     model = (
         aero.NoAerodynamics()
         if not parts
@@ -366,8 +288,19 @@ def parse_scenario(data: dict, name: str = "scenario") -> Scenario:
         atmosphere=_atmosphere(top.table("atmosphere")),
         wind=_wind(top.table("wind")),
     )
-    vehicle = _vehicle(top.table("vehicle"))
-    y0 = _initial(top.table("initial"), env, float(vehicle.mass), t0)
+    vehicle_table = top.table("vehicle")
+    events = tuple(known[e]() for e in event_names)
+    if vehicle_table.data.get("type") == "launch_vehicle":
+        vehicle = parse_launch_vehicle(vehicle_table, _aero_table)
+        site = parse_launch_site(top.table("launch_site"))
+        try:
+            y0 = site.initial_state(env, vehicle, t0)
+        except ValueError as err:
+            raise ScenarioError(f"launch_site: {err}") from err
+        events = (site.tower_clear(), *events)
+    else:
+        vehicle = _vehicle(vehicle_table)
+        y0 = _initial(top.table("initial"), env, float(vehicle.mass), t0)
     top.done()
     n = int(round((t1 - t0) / step))
     ts = np.minimum(t0 + step * np.arange(n + 1), t1)
@@ -383,7 +316,7 @@ def parse_scenario(data: dict, name: str = "scenario") -> Scenario:
         solver=solver,
         tolerance=tol,
         max_steps=max_steps,
-        events=tuple(known[e]() for e in event_names),
+        events=events,
     )
 
 

@@ -156,18 +156,25 @@ def simulate(
     else:
         controller = diffrax.ConstantStepSize()
         dt0 = dt
+    jumps = [jnp.ravel(vehicle.jump_times())]
     if jump_ts is not None:
-        controller = diffrax.ClipStepSizeController(controller, jump_ts=jump_ts)
+        jumps.append(jnp.ravel(jnp.asarray(jump_ts, dtype=float)))
+    jumps = jnp.concatenate(jumps)
+    if jumps.shape[0]:
+        # Times outside (t0, t1) (e.g. an engine-out at +inf) are moved past t1.
+        jumps = jnp.where((jumps > t0) & (jumps < t1), jumps, t1 + 1.0)
+        controller = diffrax.ClipStepSizeController(controller, jump_ts=jumps)
 
+    n_phases = vehicle.n_phases
     n_events = len(events)
     terminal = jnp.array([e.terminal for e in events], dtype=bool)
-    n_segments = 1 + sum(not e.terminal for e in events)
-    event = _diffrax_event(events) if n_events else None
+    n_segments = n_phases + sum(not e.terminal for e in events)
+    event = _diffrax_event(events, phased=n_phases > 1)
     solver_obj = SOLVERS[solver]()
     term = diffrax.ODETerm(vector_field)
 
     def segment(carry, _):
-        t_start, y, fired, done, ev_t, ev_y, status = carry
+        t_start, y, phase, t_phase, fired, done, ev_t, ev_y, ph_t, ph_y, status = carry
         t_begin = jnp.where(done, t1, t_start)
         saveat = diffrax.SaveAt(
             subs=[diffrax.SubSaveAt(ts=jnp.clip(ts, t_begin, t1)), diffrax.SubSaveAt(t1=True)]
@@ -179,7 +186,7 @@ def simulate(
             t1,
             dt0,
             y,
-            args=(vehicle, env, fired),
+            args=(vehicle, env, phase, t_phase, fired),
             saveat=saveat,
             stepsize_controller=controller,
             event=event,
@@ -189,40 +196,58 @@ def simulate(
         )
         t_end = sol.ts[1][0]
         y_end = jax.tree.map(lambda a: a[0], sol.ys[1])
-        if n_events:
-            mask = jnp.stack([jnp.asarray(m) for m in sol.event_mask]) & ~done
-        else:
-            mask = jnp.zeros((0,), dtype=bool)
+        masks = [jnp.asarray(m) & ~done for m in sol.event_mask] if event else []
+        phase_ended = masks[0] if n_phases > 1 else jnp.asarray(False)
+        mask = jnp.stack(masks[n_phases > 1 :]) if n_events else jnp.zeros((0,), dtype=bool)
         ev_t = jnp.where(mask, t_end, ev_t)
-        ev_y = jax.tree.map(
-            lambda old, new: jnp.where(mask.reshape((-1,) + (1,) * new.ndim), new, old),
-            ev_y,
-            y_end,
-        )
+        ev_y = _where_rows(mask, y_end, ev_y)
+        next_phase, y_next = vehicle.transition(phase, t_end, y_end)
+        next_phase = jnp.where(phase_ended, next_phase, phase)
+        y_next = _select(phase_ended, y_next, y_end)
+        entered = phase_ended & (jnp.arange(n_phases) == next_phase)
+        ph_t = jnp.where(entered, t_end, ph_t)
+        ph_y = _where_rows(entered, y_next, ph_y)
         seg_status = _status(sol.result, y_end)
         ok = diffrax.is_okay(sol.result) & (seg_status != FlightStatus.nonfinite.value)
         new_done = done | jnp.any(mask & terminal) | (t_end >= t1) | ~ok
         status = jnp.where(done, status, seg_status)
-        active = ~done
-        t_start = jnp.where(done, t_start, t_end)
-        y = jax.tree.map(lambda old, new: jnp.where(done, old, new), y, y_end)
-        out = (sol.ys[0], t_begin, t_end, active, sol.stats["num_steps"] * active)
-        return (t_start, y, fired | mask, new_done, ev_t, ev_y, status), out
+        out = (sol.ys[0], t_begin, t_end, ~done, phase, sol.stats["num_steps"] * ~done)
+        carry = (
+            jnp.where(done, t_start, t_end),
+            _select(done, y, y_next),
+            next_phase,
+            jnp.where(phase_ended, t_end, t_phase),
+            fired | mask,
+            new_done,
+            ev_t,
+            ev_y,
+            ph_t,
+            ph_y,
+            status,
+        )
+        return carry, out
 
-    ev_y0 = jax.tree.map(lambda a: jnp.broadcast_to(a, (n_events,) + jnp.shape(a)), y0)
+    phase0 = vehicle.initial_phase(t0, y0, evaluate(t0, y0, vehicle, env, 0)[1])
+
+    def rows(n):
+        return jax.tree.map(lambda a: jnp.broadcast_to(a, (n,) + jnp.shape(a)), y0)
+
     carry0 = (
         t0,
         y0,
+        jnp.asarray(phase0),
+        t0,
         jnp.zeros((n_events,), dtype=bool),
         jnp.asarray(False),
         jnp.full((n_events,), jnp.inf),
-        ev_y0,
+        rows(n_events),
+        jnp.where(jnp.arange(n_phases) == phase0, t0, jnp.inf),
+        rows(n_phases),
         jnp.asarray(FlightStatus.ok.value),
     )
-    (t_final, y_final, fired, _, ev_t, ev_y, status), outs = jax.lax.scan(
-        segment, carry0, None, length=n_segments
-    )
-    seg_ys, seg_t0, seg_t1, seg_active, seg_steps = outs
+    final, outs = jax.lax.scan(segment, carry0, None, length=n_segments)
+    t_final, y_final, phase_final, _, fired, _, ev_t, ev_y, ph_t, ph_y, status = final
+    seg_ys, seg_t0, seg_t1, seg_active, seg_phase, seg_steps = outs
     covers = seg_active[:, None] & (seg_t0[:, None] <= ts) & (ts <= seg_t1[:, None])
     valid = jnp.any(covers, axis=0)
     pick = jnp.argmax(covers, axis=0)
@@ -234,17 +259,16 @@ def simulate(
         seg_ys,
         y_final,
     )
+    phases = jnp.where(valid, seg_phase[pick], phase_final)
     records = {
-        e.name: EventRecord(
-            occurred=fired[k],
-            t=jnp.where(fired[k], ev_t[k], t_final),
-            state=jax.tree.map(lambda a, f, k=k: jnp.where(fired[k], a[k], f), ev_y, y_final),
-        )
-        for k, e in enumerate(events)
+        e.name: _record(fired[k], ev_t[k], ev_y, k, t_final, y_final) for k, e in enumerate(events)
     }
+    for p, name in enumerate(vehicle.phase_event_names(), start=1):
+        records[name] = _record(jnp.isfinite(ph_t[p]), ph_t[p], ph_y, p, t_final, y_final)
     return Trajectory(
         ts=ts,
         ys=ys,
+        phases=phases,
         valid=valid,
         t_final=t_final,
         y_final=y_final,
@@ -256,19 +280,51 @@ def simulate(
     )
 
 
-def _diffrax_event(events):
+def _select(pred, a, b):
+    return jax.tree.map(lambda x, y: jnp.where(pred, x, y), a, b)
+
+
+def _where_rows(mask, new, old):
+    """Rows k of the stacked `old` replaced by `new` where mask[k]."""
+    return jax.tree.map(lambda o, n: jnp.where(mask.reshape((-1,) + (1,) * n.ndim), n, o), old, new)
+
+
+def _record(occurred, t, stacked, k, t_final, y_final):
+    state = jax.tree.map(lambda a, f: jnp.where(occurred, a[k], f), stacked, y_final)
+    return EventRecord(occurred=occurred, t=jnp.where(occurred, t, t_final), state=state)
+
+
+def _diffrax_event(events, phased: bool):
+    """One diffrax Event: [phase end (if phased)] + the user events, fired ones masked."""
+
+    def diag_at(t, y, args):
+        vehicle, env, phase = args[0], args[1], args[2]
+        return evaluate(t, y, vehicle, env, phase)[1]
+
+    def phase_end(t, y, args, **kwargs):
+        vehicle, phase, t_phase = args[0], args[2], args[3]
+        return vehicle.phase_end(phase, t, y, diag_at(t, y, args), t_phase)
+
     def make(k, ev):
         def cond(t, y, args, **kwargs):
-            vehicle, env, fired = args
-            diag = evaluate(t, y, vehicle, env)[1]
-            return jnp.where(fired[k], 1.0, ev.condition(t, y, diag))
+            fired = args[4]
+            return jnp.where(fired[k], 1.0, ev.condition(t, y, diag_at(t, y, args)))
 
         return cond
 
+    conds = [phase_end] if phased else []
+    conds += [make(k, e) for k, e in enumerate(events)]
+    if not conds:
+        return None
     return diffrax.Event(
-        cond_fn=[make(k, e) for k, e in enumerate(events)],
-        root_finder=optx.Newton(rtol=1e-12, atol=1e-12),
-        direction=[e.direction for e in events],
+        cond_fn=conds,
+        # Newton stops when both the time step |dt| < atol + rtol t [s] and the condition
+        # |c| < atol (in the condition's own units) hold. atol must stay above the round-off
+        # of c (geodetic height ~1e-9 m): at 1e-12 the root finder never converged on the
+        # ellipsoid, every event came back as a solver failure and ended the flight. The
+        # returned time is one Newton step past |dt| < 1e-8 s: far below 1e-9 s in error.
+        root_finder=optx.Newton(rtol=1e-12, atol=1e-8),
+        direction=([False] if phased else []) + [e.direction for e in events],
     )
 
 

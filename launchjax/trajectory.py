@@ -38,6 +38,7 @@ class Trajectory(eqx.Module):
     Attributes:
         ts: output times [s], (n,).
         ys: `FlightState` with leading axis n.
+        phases: (n,) flight-sequence phase of each saved state (0 for single-phase vehicles).
         valid: (n,) True where the flight had reached ts (False after a terminal event).
         t_final, y_final: time [s] and state at the end of the flight.
         events: name -> `EventRecord` (occurred, t, state).
@@ -48,6 +49,7 @@ class Trajectory(eqx.Module):
 
     ts: Float[Array, " n"]
     ys: FlightState
+    phases: Int[Array, " n"]
     valid: Bool[Array, " n"]
     t_final: Float[Array, ""]
     y_final: FlightState
@@ -68,7 +70,7 @@ class Trajectory(eqx.Module):
 
     def diagnostics(self) -> Diagnostics:
         """All vector-field intermediates at the saved times (leading axis n)."""
-        return diagnostics(self.ts, self.ys, self.vehicle, self.env)
+        return diagnostics(self.ts, self.ys, self.vehicle, self.env, self.phases)
 
     def channels(self) -> dict[str, Array]:
         """Derived channels at the saved times: name (with unit suffix) -> (n,) array."""

@@ -18,8 +18,8 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float, PyTree
 
-from launchjax.aero import AbstractAerodynamics, AirData, NoAerodynamics
-from launchjax.massprops import AbstractMassProperties, RigidMassProperties
+from launchjax.aero import AbstractAerodynamics, NoAerodynamics
+from launchjax.massprops import RigidMassProperties
 from launchjax.numerics import check_positive
 
 __all__ = ["Loads", "AbstractVehicle", "RigidBody"]
@@ -34,26 +34,73 @@ class Loads(eqx.Module):
     extra_dot: PyTree  # derivative of the vehicle's extra states
     aero_force_b: Float[Array, 3]  # aerodynamic part of force_b [N]
     aero_moment_b: Float[Array, 3]  # aerodynamic part of moment_b [N m]
+    thrust_b: Float[Array, 3]  # propulsive part of force_b [N]
+    gimbal: Float[Array, 2]  # actual (pitch, yaw) gimbal angles [rad] (0 without TVC)
 
 
 class AbstractVehicle(eqx.Module):
-    """A vehicle: mass properties plus the loads at a state."""
+    """A vehicle: mass properties and loads at a state, and its flight sequence.
+
+    The flight sequence is a fixed list of `n_phases` phases (a single one by default).
+    Phase p ends when `phase_end(p, ...)` falls through zero (a state event located by the
+    solver); `transition` then gives the next phase and applies any jump to the state
+    (e.g. the dry mass dropped at separation). `phase_event_names()[p - 1]` names the event
+    that enters phase p. `held(p)` phases keep the vehicle fixed to the rotating Earth.
+    """
 
     @abc.abstractmethod
-    def mass_properties(self) -> AbstractMassProperties:
-        """CG and inertia as functions of mass."""
+    def cg(self, m, phase) -> Float[Array, 3]:
+        """CG position [m] in body reference coordinates at mass m [kg]."""
 
     @abc.abstractmethod
-    def loads(self, t, state, air: AirData, cg_b: Float[Array, 3]) -> Loads:
-        """Non-gravitational loads at time t [s] and `state` (a `FlightState`)."""
+    def inertia(self, m, phase) -> Float[Array, "3 3"]:
+        """Inertia tensor about the CG [kg m^2], body axes."""
+
+    @abc.abstractmethod
+    def loads(self, t, state, cond, cg_b, phase) -> Loads:
+        """Non-gravitational loads at time t [s], `state` (a `FlightState`) and the
+        environment `cond` (an `environment.Conditions`)."""
+
+    @abc.abstractmethod
+    def mass0(self) -> Float[Array, ""]:
+        """Mass [kg] at the start of the flight."""
+
+    def inertia_rate(self, m, m_dot, phase) -> Float[Array, "3 3"]:
+        """J_dot = (dJ/dm) m_dot [kg m^2/s], exact (forward-mode derivative of `inertia`)."""
+        m = jnp.asarray(m, dtype=float)
+        tangent = jnp.asarray(m_dot, dtype=float)
+        return jax.jvp(lambda mm: self.inertia(mm, phase), (m,), (tangent,))[1]
 
     def initial_extra(self) -> PyTree:
         """Initial value of the vehicle's extra states (an empty array by default)."""
         return jnp.zeros(0)
 
-    def mass0(self) -> Float[Array, ""]:
-        """Mass [kg] at the start of the flight."""
-        raise NotImplementedError
+    @property
+    def n_phases(self) -> int:
+        return 1
+
+    def phase_event_names(self) -> tuple[str, ...]:
+        return ()
+
+    def initial_phase(self, t, state, diag) -> Array:
+        """Phase at the start of the flight (may depend on the state, e.g. T/W > 1)."""
+        return jnp.asarray(0)
+
+    def phase_end(self, phase, t, state, diag, t_phase) -> Array:
+        """Falls through zero when `phase` ends (t_phase: its start time [s])."""
+        return jnp.asarray(1.0)
+
+    def transition(self, phase, t, state):
+        """(next phase, state after the jump) at the end of `phase`."""
+        return phase, state
+
+    def held(self, phase) -> Array:
+        """True while the vehicle is held to the rotating Earth (on the pad)."""
+        return jnp.asarray(False)
+
+    def jump_times(self) -> Array:
+        """Known times [s] of discontinuities in the loads (declared to the solver)."""
+        return jnp.zeros(0)
 
 
 class RigidBody(AbstractVehicle):
@@ -79,14 +126,20 @@ class RigidBody(AbstractVehicle):
         self.massprops = RigidMassProperties(inertia, cg)
         self.aero = aero
 
-    def mass_properties(self):
+    def mass_properties(self) -> RigidMassProperties:
         return self.massprops
 
     def mass0(self):
         return self.mass
 
-    def loads(self, t, state, air, cg_b):
-        force, moment = self.aero.loads(air, cg_b)
+    def cg(self, m, phase=0):
+        return self.massprops.cg(m)
+
+    def inertia(self, m, phase=0):
+        return self.massprops.inertia(m)
+
+    def loads(self, t, state, cond, cg_b, phase=0):
+        force, moment = self.aero.loads(cond.air, cg_b)
         return Loads(
             force_b=force,
             moment_b=moment,
@@ -94,4 +147,6 @@ class RigidBody(AbstractVehicle):
             extra_dot=jax.tree.map(jnp.zeros_like, state.extra),
             aero_force_b=force,
             aero_moment_b=moment,
+            thrust_b=jnp.zeros(3),
+            gimbal=jnp.zeros(2),
         )

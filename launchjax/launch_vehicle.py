@@ -1,0 +1,269 @@
+"""Staged launch vehicles: stages with engines, thrust-vector control and a flight sequence.
+
+A `LaunchVehicle` is a payload on top of a stack of `Stage`s burning bottom first. Each stage
+carries the data of the *stack* while it is the active (bottom) stage: mass properties between
+ignition and burnout (`LinearMassProperties` by default), aerodynamics, its engines, gimbal
+point, actuator and throttle schedule. Positions are body-axis coordinates [m] from the body
+reference point (the base of the first stage, x towards the nose).
+
+Flight sequence (phases; `simulate` integrates each as its own diffrax segment):
+
+    0          pad hold: fixed to the rotating Earth, engines running, until thrust > weight
+    1 + 2k     stage k burning, until its propellant is spent (state event: burnout)
+    2 + 2k     stage k coasting for `coast_time`, then separation: the stage's dry mass is
+               dropped (velocity unchanged, so momentum is continuous) and stage k + 1 ignites.
+               The last stage coasts to the end of the flight.
+
+Lift-off is at t0 when thrust already exceeds weight. Events recorded: `liftoff`,
+`burnout_<k>`, `separation_<k>` (k from 1). Engine-out and throttle knots are declared to the
+solver as jump times.
+
+Thrust per stage (see `propulsion`): T = n_eff tau (T_vac - p_a A_e) along the gimbal
+direction u(pitch, yaw) + misalignment, acting at the gimbal point: M = (r_g - r_cg) x F.
+The gimbal (pitch, yaw) pair is an integrated actuator state (`tvc.GimbalActuator`) driven by
+the vehicle's `command` (open loop, or a control law); a roll moment comes with it.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from launchjax.aero import AbstractAerodynamics
+from launchjax.massprops import AbstractMassProperties
+from launchjax.numerics import check_finite, check_nonnegative, check_positive, check_shape
+from launchjax.propulsion import Engine, ThrottleSchedule
+from launchjax.tvc import (
+    AbstractGimbalCommand,
+    GimbalActuator,
+    ZeroGimbal,
+    thrust_direction_from_pitch_yaw,
+)
+from launchjax.vehicle import AbstractVehicle, Loads
+
+__all__ = ["Stage", "LaunchVehicle"]
+
+
+class Stage(eqx.Module):
+    """One stage, with the data of the stack while it is the active stage.
+
+    Args:
+        dry_mass: stage dry mass [kg], dropped at separation.
+        propellant_mass: usable propellant [kg]; burnout when it is spent.
+        engine: one engine's performance; n_engines: how many (static).
+        massprops: CG and inertia of the whole stack (this stage and everything above it)
+            between burnout and ignition masses.
+        aero: aerodynamics of the stack.
+        gimbal_point: gimbal position [m], body reference coordinates.
+        actuator: gimbal actuator (limits, lag, rate).
+        throttle: throttle schedule over mission time.
+        engine_out_time: time [s] at which one engine fails (inf: never).
+        coast_time: time [s] between burnout and separation (0: immediately).
+        misalignment: fixed (pitch, yaw) offset of the thrust line [rad].
+    """
+
+    dry_mass: Float[Array, ""]
+    propellant_mass: Float[Array, ""]
+    engine: Engine
+    n_engines: int = eqx.field(static=True)
+    massprops: AbstractMassProperties
+    aero: AbstractAerodynamics
+    gimbal_point: Float[Array, 3]
+    actuator: GimbalActuator
+    throttle: ThrottleSchedule
+    engine_out_time: Float[Array, ""]
+    coast_time: Float[Array, ""]
+    misalignment: Float[Array, 2]
+
+    def __init__(
+        self,
+        *,
+        dry_mass,
+        propellant_mass,
+        engine: Engine,
+        n_engines: int,
+        massprops: AbstractMassProperties,
+        aero: AbstractAerodynamics,
+        gimbal_point=(0.0, 0.0, 0.0),
+        actuator: GimbalActuator = GimbalActuator(),
+        throttle: ThrottleSchedule = ThrottleSchedule(),
+        engine_out_time=jnp.inf,
+        coast_time=0.0,
+        misalignment=(0.0, 0.0),
+    ):
+        check_positive("dry_mass", dry_mass)
+        check_positive("propellant_mass", propellant_mass)
+        if not isinstance(n_engines, int) or n_engines < 1:
+            raise ValueError(f"n_engines must be a positive int, got {n_engines!r}")
+        check_nonnegative("coast_time", coast_time)
+        check_shape("gimbal_point", gimbal_point, (3,))
+        check_finite("gimbal_point", gimbal_point)
+        check_shape("misalignment", misalignment, (2,))
+        check_finite("misalignment", misalignment)
+        self.dry_mass = jnp.asarray(dry_mass, dtype=float)
+        self.propellant_mass = jnp.asarray(propellant_mass, dtype=float)
+        self.engine, self.n_engines = engine, n_engines
+        self.massprops, self.aero, self.actuator, self.throttle = (
+            massprops,
+            aero,
+            actuator,
+            throttle,
+        )
+        self.gimbal_point = jnp.asarray(gimbal_point, dtype=float)
+        self.engine_out_time = jnp.asarray(engine_out_time, dtype=float)
+        self.coast_time = jnp.asarray(coast_time, dtype=float)
+        self.misalignment = jnp.asarray(misalignment, dtype=float)
+
+    def burn_time(self) -> Array:
+        """Burn time [s] at full throttle with all engines: m_prop / (n m_dot)."""
+        return self.propellant_mass / (self.n_engines * self.engine.mass_flow)
+
+    def thrust_magnitude(self, t, pressure, burning) -> tuple[Array, Array]:
+        """(thrust [N], mass flow [kg/s] <= 0) at time t and ambient pressure [Pa]."""
+        engines = self.n_engines - jnp.where(t >= self.engine_out_time, 1.0, 0.0)
+        level = jnp.where(burning, engines * self.throttle(t), 0.0)
+        thrust = level * jnp.maximum(self.engine.thrust(pressure), 0.0)
+        return thrust, -level * self.engine.mass_flow
+
+
+class LaunchVehicle(AbstractVehicle):
+    """A payload on a stack of stages, with gimbal command (see the module docstring).
+
+    Args:
+        stages: the stages, bottom first.
+        payload_mass: payload [kg] (stays to the end).
+        command: gimbal (pitch, yaw) command and roll moment source (default zero).
+    """
+
+    stages: tuple[Stage, ...]
+    payload_mass: Float[Array, ""]
+    command: AbstractGimbalCommand
+
+    def __init__(self, stages, payload_mass, command: AbstractGimbalCommand = ZeroGimbal()):
+        stages = tuple(stages)
+        if not stages or not all(isinstance(s, Stage) for s in stages):
+            raise ValueError("stages must be a non-empty sequence of Stage")
+        check_nonnegative("payload_mass", payload_mass)
+        if not isinstance(command, AbstractGimbalCommand):
+            raise ValueError(f"command must be an AbstractGimbalCommand, got {command!r}")
+        self.stages = stages
+        self.payload_mass = jnp.asarray(payload_mass, dtype=float)
+        self.command = command
+
+    # --- masses --------------------------------------------------------------------------
+
+    def stack_mass(self, k: int) -> Array:
+        """Mass [kg] of stage k and everything above it, fully loaded."""
+        above = sum(s.dry_mass + s.propellant_mass for s in self.stages[k:])
+        return self.payload_mass + above
+
+    def mass0(self):
+        return self.stack_mass(0)
+
+    def burnout_mass(self, k: int) -> Array:
+        """Stack mass [kg] when stage k's propellant is spent."""
+        return self.stack_mass(k) - self.stages[k].propellant_mass
+
+    # --- phases --------------------------------------------------------------------------
+
+    @property
+    def n_phases(self) -> int:
+        return 1 + 2 * len(self.stages)
+
+    def phase_event_names(self):
+        names = ["liftoff"]
+        for k in range(1, len(self.stages) + 1):
+            names += [f"burnout_{k}", f"separation_{k}"]
+        return tuple(names[: self.n_phases - 1])
+
+    def _stage_index(self, phase):
+        return jnp.clip((phase - 1) // 2, 0, len(self.stages) - 1)
+
+    def _switch(self, phase, fn):
+        branches = [lambda k=k: fn(self.stages[k]) for k in range(len(self.stages))]
+        return jax.lax.switch(self._stage_index(phase), branches)
+
+    def held(self, phase):
+        return phase == 0
+
+    def _burning(self, phase):
+        return (phase == 0) | (phase % 2 == 1)
+
+    def initial_phase(self, t, state, diag):
+        return jnp.where(self._liftoff_margin(diag, state.m) > 0, 1, 0)
+
+    def _liftoff_margin(self, diag, m):
+        """Thrust along local up minus weight [N] at mass m [kg]."""
+        up_i = -(diag.dcm_ei.T @ diag.dcm_ne.T)[:, 2]
+        thrust_up = (diag.dcm_ib @ diag.loads.thrust_b) @ up_i
+        weight = -(diag.gravity_i @ up_i) * m
+        return thrust_up - weight
+
+    def phase_end(self, phase, t, state, diag, t_phase):
+        k = self._stage_index(phase)
+        burnout = jnp.stack([self.burnout_mass(j) for j in range(len(self.stages))])[k]
+        coast = jnp.stack([s.coast_time for s in self.stages])[k]
+        last = k == len(self.stages) - 1
+        return jnp.where(
+            phase == 0,
+            -self._liftoff_margin(diag, state.m),
+            jnp.where(
+                phase % 2 == 1,
+                state.m - burnout,
+                jnp.where(last, 1.0, t_phase + coast - t),
+            ),
+        )
+
+    def transition(self, phase, t, state):
+        k = self._stage_index(phase)
+        dry = jnp.stack([s.dry_mass for s in self.stages])[k]
+        coast = jnp.stack([s.coast_time for s in self.stages])[k]
+        separate = (phase % 2 == 0) & (phase > 0)
+        # A burnout with no coast separates at once (and skips the coast phase).
+        separate_now = (phase % 2 == 1) & (coast <= 0) & (k < len(self.stages) - 1)
+        drop = separate | separate_now
+        next_phase = jnp.where(separate_now, phase + 2, phase + 1)
+        state = eqx.tree_at(lambda s: s.m, state, jnp.where(drop, state.m - dry, state.m))
+        return next_phase, state
+
+    def jump_times(self):
+        times = [jnp.ravel(self.command.jump_times())]
+        for s in self.stages:
+            times += [s.throttle.times[1:-1], jnp.ravel(s.engine_out_time)]
+        return jnp.concatenate(times)
+
+    # --- mass properties and loads ---------------------------------------------------------
+
+    def initial_extra(self):
+        return jnp.zeros(2)
+
+    def cg(self, m, phase):
+        return self._switch(phase, lambda s: s.massprops.cg(m))
+
+    def inertia(self, m, phase):
+        return self._switch(phase, lambda s: s.massprops.inertia(m))
+
+    def loads(self, t, state, cond, cg_b, phase):
+        command, roll_moment = self.command(t, state, cond)
+        burning = self._burning(phase)
+
+        def stage_loads(stage: Stage):
+            thrust, m_dot = stage.thrust_magnitude(t, cond.atmosphere.pressure, burning)
+            gimbal = state.extra + stage.misalignment
+            thrust_b = thrust * thrust_direction_from_pitch_yaw(gimbal[0], gimbal[1])
+            aero_f, aero_m = stage.aero.loads(cond.air, cg_b)
+            thrust_m = jnp.cross(stage.gimbal_point - cg_b, thrust_b)
+            return Loads(
+                force_b=aero_f + thrust_b,
+                moment_b=aero_m + thrust_m + jnp.stack([roll_moment, 0.0, 0.0]),
+                m_dot=m_dot,
+                extra_dot=stage.actuator.rate(state.extra, command),
+                aero_force_b=aero_f,
+                aero_moment_b=aero_m,
+                thrust_b=thrust_b,
+                gimbal=gimbal,
+            )
+
+        return self._switch(phase, stage_loads)

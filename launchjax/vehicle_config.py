@@ -1,0 +1,171 @@
+"""Launch-vehicle data files: the [vehicle] (type = "launch_vehicle") and [launch_site] tables.
+
+[vehicle]
+type = "launch_vehicle"
+payload_mass_kg = 20000.0
+[[vehicle.stages]]
+dry_mass_kg, propellant_mass_kg, n_engines, gimbal_point_m = [x, y, z],
+coast_time_s = 0, engine_out_time_s (absent: none), misalignment_deg = [pitch, yaw]
+[vehicle.stages.engine]       any two of thrust (thrust_sl_n | thrust_vac_n), mass_flow_kg_s
+                              and Isp (isp_sl_s | isp_vac_s); exit_area_m2
+[vehicle.stages.mass]         cg_full_m, cg_empty_m, inertia_full_kg_m2, inertia_empty_kg_m2
+                              (of the stack while this stage burns; linear in between)
+[vehicle.stages.aero]         an aero table of `scenario` (type = "axisymmetric", ...)
+[vehicle.stages.actuator]     delta_max_deg, time_constant_s, rate_max_deg_s
+[vehicle.stages.throttle]     times_s, values
+[vehicle.gimbal_command]      type = "zero" | "constant" (delta_deg, kappa_deg,
+                              roll_moment_n_m) | "schedule" (times_s, pitch_deg, yaw_deg)
+
+[launch_site]  latitude_deg, longitude_deg, altitude_m, azimuth_deg, tower_height_m
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from launchjax._toml import ScenarioError, Table
+from launchjax.constants import DEG
+from launchjax.launch_site import LaunchSite
+from launchjax.launch_vehicle import LaunchVehicle, Stage
+from launchjax.massprops import LinearMassProperties
+from launchjax.propulsion import Engine, ThrottleSchedule
+from launchjax.tvc import ConstantGimbal, GimbalActuator, GimbalSchedule, ZeroGimbal
+
+__all__ = ["parse_launch_vehicle", "parse_launch_site"]
+
+
+def _engine(t: Table) -> Engine:
+    keys = {
+        "thrust_sl_n": "thrust_sl",
+        "thrust_vac_n": "thrust_vac",
+        "mass_flow_kg_s": "mass_flow",
+        "isp_sl_s": "isp_sl",
+        "isp_vac_s": "isp_vac",
+    }
+    given = {arg: t.get(key, lo=0, strict_lo=True) for key, arg in keys.items() if key in t.data}
+    area = t.get("exit_area_m2", 0.0, lo=0)
+    t.done()
+    try:
+        return Engine.from_performance(exit_area=area, **given)
+    except ValueError as err:
+        raise ScenarioError(f"{t.path}: {err}") from err
+
+
+def _inertia(t: Table, key: str):
+    raw = np.asarray(t.data.get(key, []), dtype=float)
+    return t.vector(key, (3, 3) if raw.ndim == 2 else (3,))
+
+
+def _mass(t: Table, m_empty: float, m_full: float) -> LinearMassProperties:
+    props = LinearMassProperties(
+        m_empty,
+        m_full,
+        t.vector("cg_empty_m", (3,)),
+        t.vector("cg_full_m", (3,)),
+        _inertia(t, "inertia_empty_kg_m2"),
+        _inertia(t, "inertia_full_kg_m2"),
+    )
+    t.done()
+    return props
+
+
+def _actuator(t: Table) -> GimbalActuator:
+    out = GimbalActuator(
+        delta_max=t.get("delta_max_deg", 5.0, lo=0, hi=45, strict_lo=True) * DEG,
+        time_constant=t.get("time_constant_s", 0.05, lo=0, strict_lo=True),
+        rate_max=t.get("rate_max_deg_s", 20.0, lo=0, strict_lo=True) * DEG,
+    )
+    t.done()
+    return out
+
+
+def _throttle(t: Table) -> ThrottleSchedule:
+    if not t.data:
+        return ThrottleSchedule()
+    times = t.vector("times_s", (None,))
+    values = t.vector("values", (len(times),))
+    t.done()
+    try:
+        return ThrottleSchedule(times, values)
+    except ValueError as err:
+        raise ScenarioError(f"{t.path}: {err}") from err
+
+
+def _command(t: Table):
+    kind = t.choice("type", {"zero", "constant", "schedule"}, "zero")
+    if kind == "zero":
+        out = ZeroGimbal()
+    elif kind == "constant":
+        out = ConstantGimbal(
+            delta=t.get("delta_deg", 0.0, lo=0, hi=45) * DEG,
+            kappa=t.get("kappa_deg", 0.0) * DEG,
+            roll_moment=t.get("roll_moment_n_m", 0.0),
+        )
+    else:
+        times = t.vector("times_s", (None,))
+        out = GimbalSchedule(
+            times,
+            t.vector("pitch_deg", (len(times),)) * DEG,
+            t.vector("yaw_deg", (len(times),)) * DEG,
+        )
+    t.done()
+    return out
+
+
+def parse_launch_vehicle(t: Table, parse_aero) -> LaunchVehicle:
+    """A `LaunchVehicle` from its [vehicle] table; `parse_aero(table)` reads an aero table."""
+    t.choice("type", {"launch_vehicle"})
+    payload = t.get("payload_mass_kg", lo=0)
+    stage_tables = t.tables("stages")
+    if not stage_tables:
+        raise ScenarioError(
+            "vehicle.stages: a launch vehicle needs at least one [[vehicle.stages]]"
+        )
+    masses = [
+        (
+            s.get("dry_mass_kg", lo=0, strict_lo=True),
+            s.get("propellant_mass_kg", lo=0, strict_lo=True),
+        )
+        for s in stage_tables
+    ]
+    stages = []
+    for k, s in enumerate(stage_tables):
+        dry, prop = masses[k]
+        m_full = payload + sum(d + p for d, p in masses[k:])
+        s.get("n_engines", lo=1)
+        n_engines = s.data["n_engines"]
+        if not isinstance(n_engines, int):
+            raise ScenarioError(f"{s.path}.n_engines must be an integer, got {n_engines!r}")
+        stages.append(
+            Stage(
+                dry_mass=dry,
+                propellant_mass=prop,
+                engine=_engine(s.table("engine")),
+                n_engines=n_engines,
+                massprops=_mass(s.table("mass"), m_full - prop, m_full),
+                aero=parse_aero(s.table("aero")),
+                gimbal_point=s.vector("gimbal_point_m", (3,), (0.0, 0.0, 0.0)),
+                actuator=_actuator(s.table("actuator")),
+                throttle=_throttle(s.table("throttle")),
+                engine_out_time=s.get("engine_out_time_s", np.inf, lo=0),
+                coast_time=s.get("coast_time_s", 0.0, lo=0),
+                misalignment=s.vector("misalignment_deg", (2,), (0.0, 0.0)) * DEG,
+            )
+        )
+        s.done()
+    vehicle = LaunchVehicle(stages, payload, _command(t.table("gimbal_command")))
+    t.done()
+    return vehicle
+
+
+def parse_launch_site(t: Table) -> LaunchSite:
+    """A `LaunchSite` from its [launch_site] table."""
+    site = LaunchSite(
+        latitude=t.get("latitude_deg", 0.0, lo=-90, hi=90) * DEG,
+        longitude=t.get("longitude_deg", 0.0, lo=-360, hi=360) * DEG,
+        altitude=t.get("altitude_m", 0.0, lo=-500, hi=9000),
+        azimuth=t.get("azimuth_deg", 90.0, lo=-360, hi=360) * DEG,
+        tower_height=t.get("tower_height_m", 60.0, lo=0, hi=500),
+    )
+    t.done()
+    return site
