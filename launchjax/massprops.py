@@ -17,9 +17,10 @@ import abc
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from launchjax.numerics import check_finite, check_positive, check_shape
+from launchjax.numerics import check_finite, check_positive, check_shape, is_concrete
 
 __all__ = [
     "AbstractMassProperties",
@@ -37,6 +38,12 @@ def inertia_matrix(inertia: ArrayLike, name: str = "inertia") -> Array:
         return jnp.diag(inertia)
     check_shape(name, inertia, (3, 3))
     check_finite(name, inertia)
+    if is_concrete(inertia):
+        value = np.asarray(inertia)
+        if not np.allclose(value, value.T, rtol=1e-12, atol=0.0):
+            raise ValueError(f"{name} must be symmetric, got {value.tolist()}")
+        if not np.all(np.linalg.eigvalsh(value) > 0):
+            raise ValueError(f"{name} must be positive definite, got {value.tolist()}")
     return inertia
 
 

@@ -143,3 +143,16 @@ def test_linear_mass_properties_grad_and_vmap():
 def test_bad_inputs_raise_naming_argument(make, name):
     with pytest.raises(ValueError, match=rf"^{name}\b"):
         make()
+
+
+def test_full_inertia_tensor_must_be_symmetric_positive_definite():
+    import pytest
+
+    from launchjax.massprops import inertia_matrix
+
+    with pytest.raises(ValueError, match="inertia must be symmetric"):
+        inertia_matrix([[1.0, 0.1, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    with pytest.raises(ValueError, match="inertia must be positive definite"):
+        inertia_matrix([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0]])
+    tensor = [[2.0, 0.1, 0.0], [0.1, 3.0, 0.0], [0.0, 0.0, 4.0]]
+    assert inertia_matrix(tensor).shape == (3, 3)
