@@ -64,6 +64,10 @@ class AbstractEarthShape(eqx.Module):
     def dcm_ne(self, lat, lon) -> Float[Array, "3 3"]:
         """C_ne mapping ECEF-expressed vectors into local North-East-Down."""
 
+    @abc.abstractmethod
+    def surface_distance(self, lat0, lon0, lat, lon) -> Array:
+        """Distance [m] over the surface between two geodetic points."""
+
 
 class EllipsoidEarth(AbstractEarthShape):
     """An ellipsoid of revolution (default WGS 84) or, with f = 0, a sphere."""
@@ -83,6 +87,15 @@ class EllipsoidEarth(AbstractEarthShape):
     def dcm_ne(self, lat, lon):
         return frames.dcm_ne(lat, lon)
 
+    def surface_distance(self, lat0, lon0, lat, lon):
+        """Great-circle (haversine) distance on the sphere of radius a: within 0.7 % of the
+        ellipsoidal geodesic on WGS 84."""
+        hav = (
+            jnp.sin((lat - lat0) / 2) ** 2
+            + jnp.cos(lat0) * jnp.cos(lat) * jnp.sin((lon - lon0) / 2) ** 2
+        )
+        return 2.0 * self.ellipsoid.a * jnp.arcsin(jnp.sqrt(jnp.clip(hav, 0.0, 1.0)))
+
 
 class FlatEarth(AbstractEarthShape):
     """A flat Earth tangent at latitude 0, longitude 0 of a sphere of radius R (see module)."""
@@ -101,6 +114,10 @@ class FlatEarth(AbstractEarthShape):
 
     def dcm_ne(self, lat, lon):
         return jnp.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
+
+    def surface_distance(self, lat0, lon0, lat, lon):
+        """Planar distance (exact on the flat Earth)."""
+        return self.radius * jnp.hypot(lat - lat0, lon - lon0)
 
 
 class Environment(eqx.Module):

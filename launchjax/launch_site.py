@@ -58,6 +58,14 @@ class LaunchSite(eqx.Module):
             extra=vehicle.initial_extra(),
         )
 
+    def plane_normal_i(self, env: Environment, t0=0.0) -> Float[Array, "3"]:
+        """Unit normal of the launch plane in ECI at t0: up x (azimuth direction)."""
+        c_ne = env.shape.dcm_ne(self.latitude, self.longitude)
+        c_ie = env.dcm_ei(t0).T
+        north, east, down = c_ne[0], c_ne[1], c_ne[2]
+        ahead = jnp.cos(self.azimuth) * north + jnp.sin(self.azimuth) * east
+        return c_ie @ jnp.cross(-down, ahead)
+
     def tower_clear(self) -> AltitudeCrossing:
         """Event: the vehicle's CG climbs through the top of the tower."""
         return AltitudeCrossing(self.altitude + self.tower_height, name="tower_clear")

@@ -18,6 +18,8 @@ from jaxtyping import Array, Bool, Float, Int
 
 from launchjax import quaternion as quat
 from launchjax.dynamics import Diagnostics, FlightState, diagnostics
+from launchjax.numerics import safe_atan2
+from launchjax.tvc import delta_kappa_from_pitch_yaw
 
 __all__ = ["FlightStatus", "Trajectory", "channels"]
 
@@ -145,4 +147,23 @@ def channels(ts, ys: FlightState, diag: Diagnostics, env) -> dict[str, Array]:
         unit = "n" if name == "aero_force" else "n_m"
         for axis, k in zip("xyz", range(3)):
             out[f"{name}_b{axis}_{unit}"] = vec[:, k]
+    horizontal = jnp.hypot(v_ned[:, 0], v_ned[:, 1])
+    delta, kappa = delta_kappa_from_pitch_yaw(loads.gimbal[:, 0], loads.gimbal[:, 1])
+    out |= {
+        "flight_path_angle_rad": safe_atan2(-v_ned[:, 2], horizontal),
+        "heading_rad": safe_atan2(v_ned[:, 1], v_ned[:, 0]),
+        "downrange_m": downrange(diag.latitude, diag.longitude, env),
+        "thrust_n": jnp.linalg.norm(loads.thrust_b, axis=-1),
+        "gimbal_pitch_rad": loads.gimbal[:, 0],
+        "gimbal_yaw_rad": loads.gimbal[:, 1],
+        "gimbal_delta_rad": delta,
+        "gimbal_kappa_rad": kappa,
+        "qbar_alpha_pa_rad": air.qbar * air.alpha_total,
+        "phase": diag.phase,
+    }
     return out
+
+
+def downrange(latitude, longitude, env) -> Array:
+    """Surface distance [m] of each point from the first (see `surface_distance`)."""
+    return env.shape.surface_distance(latitude[0], longitude[0], latitude, longitude)
