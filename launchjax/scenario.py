@@ -33,6 +33,7 @@ import pathlib
 import tomllib
 from collections.abc import Callable
 
+import equinox as eqx
 import numpy as np
 
 from launchjax import aero, atmosphere, gravity, wind
@@ -80,7 +81,11 @@ class Scenario:
             events=self.events,
         )
         kwargs.update(overrides)
-        return simulate(self.vehicle, self.env, self.y0 if y0 is None else y0, **kwargs)
+        return _simulate_jit(self.vehicle, self.env, self.y0 if y0 is None else y0, **kwargs)
+
+
+_simulate_jit = eqx.filter_jit(simulate)
+"""`simulate` compiled once per scenario structure (numbers are traced, options static)."""
 
 
 def _earth(t: _Table):

@@ -76,7 +76,15 @@ class Trajectory(eqx.Module):
 
     def channels(self) -> dict[str, Array]:
         """Derived channels at the saved times: name (with unit suffix) -> (n,) array."""
-        return channels(self.ts, self.ys, self.diagnostics(), self.env)
+        return _channels_jit(self)
+
+    def peak(self, channel: str) -> tuple[Array, Array]:
+        """(time [s], value) of the maximum of a channel over the valid output times.
+
+        The sample maximum refined by the parabola through it and its two neighbours (exact
+        for a locally quadratic peak); the sample itself at the ends of the record.
+        """
+        return peak(self.ts, self.channels()[channel], self.valid)
 
     def to_csv(self, path, only_valid: bool = True) -> None:
         """Write `channels()` as CSV with unit-suffixed column names (pandas.read_csv)."""
@@ -99,6 +107,11 @@ class Trajectory(eqx.Module):
             valid = f.createVariable("valid", "i", ("time",))
             valid[:] = np.asarray(self.valid, dtype=np.int32)
             f.status = FlightStatus(int(self.status)).name
+
+
+@eqx.filter_jit
+def _channels_jit(traj: Trajectory) -> dict[str, Array]:
+    return channels(traj.ts, traj.ys, traj.diagnostics(), traj.env)
 
 
 def channels(ts, ys: FlightState, diag: Diagnostics, env) -> dict[str, Array]:
@@ -167,3 +180,28 @@ def channels(ts, ys: FlightState, diag: Diagnostics, env) -> dict[str, Array]:
 def downrange(latitude, longitude, env) -> Array:
     """Surface distance [m] of each point from the first (see `surface_distance`)."""
     return env.shape.surface_distance(latitude[0], longitude[0], latitude, longitude)
+
+
+def peak(ts, values, valid) -> tuple[Array, Array]:
+    """Parabolic-refined maximum of values(ts) over the valid samples (see `Trajectory.peak`)."""
+    masked = jnp.where(valid, values, -jnp.inf)
+    k = jnp.argmax(masked)
+    n = ts.shape[0]
+    inner = (
+        (k > 0) & (k < n - 1) & valid[jnp.clip(k - 1, 0, n - 1)] & valid[jnp.clip(k + 1, 0, n - 1)]
+    )
+    km, kp = jnp.clip(k - 1, 0, n - 1), jnp.clip(k + 1, 0, n - 1)
+    t0, t1, t2 = ts[km], ts[k], ts[kp]
+    y0, y1, y2 = values[km], values[k], values[kp]
+    # Vertex of the parabola through the three points (non-uniform spacing allowed).
+    d01, d12 = (
+        (y1 - y0) / jnp.where(t1 > t0, t1 - t0, 1.0),
+        (y2 - y1) / jnp.where(t2 > t1, t2 - t1, 1.0),
+    )
+    curv = (d12 - d01) / jnp.where(t2 > t0, t2 - t0, 1.0)
+    ok = inner & (curv < 0)
+    safe = jnp.where(ok, curv, -1.0)
+    t_peak = 0.5 * (t0 + t1) - d01 / (2.0 * safe)
+    t_peak = jnp.clip(t_peak, t0, t2)
+    y_peak = y1 + d01 * (t_peak - t0) + curv * (t_peak - t0) * (t_peak - t1) - d01 * (t1 - t0)
+    return jnp.where(ok, t_peak, t1), jnp.where(ok, y_peak, y1)

@@ -1,0 +1,175 @@
+"""Scenario files: the built-in scenarios fly, bad files fail with messages that say why,
+and the `launchjax run` command writes results that numpy/pandas/scipy open."""
+
+import copy
+import json
+import tomllib
+
+import numpy as np
+import pytest
+
+from launchjax import cli, validate
+from launchjax.scenario import ScenarioError, load_scenario, parse_scenario
+
+BUILTIN = cli.builtin_scenarios()
+NESC = [f"nesc_{i:02d}" for i in range(1, 11)]
+
+
+def test_all_ten_nesc_atmospheric_cases_are_built_in():
+    assert set(NESC) <= set(BUILTIN)
+    for name in NESC:
+        scenario = load_scenario(BUILTIN[name])
+        assert scenario.title.startswith(f"NESC check case {name[-2:]}:"), scenario.title
+        assert scenario.t1 == 30.0 and len(scenario.ts) == 301
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(BUILTIN))
+def test_builtin_scenario_loads_and_flies(name):
+    scenario = load_scenario(BUILTIN[name])
+    t_short = min(scenario.t0 + 2.0, scenario.t1)
+    traj, ch = validate.fly(scenario, t_final=t_short)
+    assert traj.status_name() == "ok", traj.status_name()
+    assert bool(np.all(np.asarray(traj.valid)))
+    assert float(traj.t_final) == pytest.approx(t_short)
+    for key, value in ch.items():
+        assert np.all(np.isfinite(value)), key
+    data = tomllib.loads(BUILTIN[name].read_text())
+    if "initial" in data:
+        assert ch["altitude_m"][0] == pytest.approx(data["initial"]["altitude_m"], abs=1e-6)
+
+
+def test_nesc_scenarios_express_their_earth_and_wind():
+    from launchjax import gravity, wind
+    from launchjax.constants import NESC_OMEGA
+
+    s = {n: load_scenario(BUILTIN[n]) for n in ("nesc_04", "nesc_05", "nesc_07", "nesc_08")}
+    for n in ("nesc_04", "nesc_05"):
+        assert isinstance(s[n].env.gravity, gravity.PointMassGravity)
+        assert float(s[n].env.shape.ellipsoid.f) == 0.0
+        assert float(s[n].env.shape.ellipsoid.a) == pytest.approx(6371007.1809)
+    assert s["nesc_04"].env.omega == 0.0 and s["nesc_05"].env.omega == NESC_OMEGA
+    assert isinstance(s["nesc_07"].env.wind, wind.ConstantWind)
+    shear = s["nesc_08"].env.wind
+    assert isinstance(shear, wind.LinearShearWind)
+    np.testing.assert_allclose(shear.velocity_ned(0.0), [0.0, -20.0 * 0.3048, 0.0], atol=1e-12)
+    np.testing.assert_allclose(shear.velocity_ned(9144.0), [0.0, 70.0 * 0.3048, 0.0])
+
+
+# --- error messages -----------------------------------------------------------------------
+
+BASE = tomllib.loads(
+    """
+[simulation]
+t_final_s = 1.0
+[earth]
+preset = "nesc"
+[vehicle]
+mass_kg = 1.0
+inertia_kg_m2 = [1.0, 1.0, 1.0]
+[[vehicle.aero]]
+type = "constant_drag"
+cd = 0.1
+area_m2 = 0.01
+[initial]
+latitude_deg = 0.0
+longitude_deg = 0.0
+altitude_m = 1000.0
+"""
+)
+
+
+def _set(path, value):
+    data = copy.deepcopy(BASE)
+    node = data
+    keys = path.split(".")
+    for k in keys[:-1]:
+        node = node[int(k)] if isinstance(node, list) else node.setdefault(k, {})
+    node[keys[-1]] = value
+    return data
+
+
+ERRORS = {
+    # kind: (key path, value, substrings the message must contain)
+    "unknown key": ("simulation.t_final", 30.0, ["simulation.t_final", "30.0", "t_final_s"]),
+    "wrong type": ("simulation.t_final_s", "30", ["simulation.t_final_s", "'30'", "number"]),
+    "out of range": ("initial.latitude_deg", 91.0, ["initial.latitude_deg", "91.0", "<= 90"]),
+    "below range": ("vehicle.mass_kg", -2.0, ["vehicle.mass_kg", "-2.0", "> 0"]),
+    "bad choice": ("earth.shape", "cube", ["earth.shape", "'cube'", "'sphere'", "'wgs84'"]),
+    "bad aero type": (
+        "vehicle.aero.0.type",
+        "magic",
+        ["vehicle.aero[0].type", "'magic'", "'constant_drag'"],
+    ),
+    "array shape": (
+        "initial.velocity_ned_m_s",
+        [1.0, 2.0],
+        ["initial.velocity_ned_m_s", "[1.0, 2.0]", "(2,)", "must be a 3 array"],
+    ),
+    "array of text": (
+        "vehicle.inertia_kg_m2",
+        ["a", 1.0, 1.0],
+        ["vehicle.inertia_kg_m2", "'a'", "numbers"],
+    ),
+    "bad event": (
+        "simulation.events",
+        ["landing"],
+        ["simulation.events", "'landing'", "ground_impact"],
+    ),
+}
+
+
+@pytest.mark.parametrize("kind", sorted(ERRORS))
+def test_error_names_key_value_and_what_is_allowed(kind):
+    path, value, needles = ERRORS[kind]
+    with pytest.raises(ScenarioError) as err:
+        parse_scenario(_set(path, value))
+    message = str(err.value)
+    for needle in needles:
+        assert needle in message, f"{needle!r} not in {message!r}"
+
+
+def test_base_scenario_is_valid():
+    assert parse_scenario(copy.deepcopy(BASE)).t1 == 1.0
+
+
+def test_file_errors_name_the_file(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[simulation\n")
+    with pytest.raises(ScenarioError, match="bad.toml.*not valid TOML"):
+        load_scenario(bad)
+    bad.write_text('[simulation]\nt_final_s = 1.0\n[earth]\nshape = "cube"\n')
+    with pytest.raises(ScenarioError, match="bad.toml.*earth.shape"):
+        load_scenario(bad)
+
+
+def test_run_refuses_unknown_scenario():
+    with pytest.raises(SystemExit, match="nesc_06"):
+        cli.main(["run", "no_such_scenario"])
+
+
+# --- launchjax run ------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_run_command_writes_csv_netcdf_json(tmp_path, capsys):
+    assert cli.main(["run", "nesc_01", "-o", str(tmp_path)]) == 0
+    assert "status     ok" in capsys.readouterr().out
+    csv_path, nc_path, json_path = (tmp_path / f"nesc_01.{ext}" for ext in ("csv", "nc", "json"))
+    table = np.genfromtxt(csv_path, delimiter=",", names=True)
+    assert table.shape == (301,)
+    for column in ("time_s", "altitude_m", "v_d_m_s", "latitude_rad", "qbar_pa", "mach"):
+        assert column in table.dtype.names
+    np.testing.assert_allclose(table["time_s"][[0, -1]], [0.0, 30.0])
+    assert table["altitude_m"][0] == pytest.approx(9144.0)
+    # drag-free fall for 30 s from 30 000 ft: the NESC references end at 15 598.90 ft
+    assert table["altitude_m"][-1] / 0.3048 == pytest.approx(15598.904, abs=0.01)
+    summary = json.loads(json_path.read_text())
+    assert summary["status"] == "ok" and summary["t_final_s"] == 30.0
+    from scipy.io import netcdf_file
+
+    with netcdf_file(nc_path, "r", mmap=False) as f:
+        assert f.variables["altitude_m"].data.shape == (301,)
+    pd = pytest.importorskip("pandas")
+    frame = pd.read_csv(csv_path)
+    assert len(frame) == 301 and frame["altitude_m"].iloc[0] == pytest.approx(9144.0)
