@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
+from launchjax.constants import WGS84_A
 from launchjax.dynamics import FlightState, evaluate, vector_field
 from launchjax.environment import Environment
 from launchjax.events import AbstractEvent, EventRecord, GroundImpact
@@ -227,6 +228,11 @@ def simulate(
         )
         return carry, out
 
+    # A non-finite initial state (possible only when traced, e.g. one sample of a batch) is
+    # flagged `nonfinite` and replaced by a finite stand-in that is never integrated, so no
+    # NaN reaches the solver, its adjoint, or a masked batch loss and its gradient.
+    finite0 = _all_finite(y0)
+    y0 = _select(finite0, y0, _stand_in(y0))
     phase0 = vehicle.initial_phase(t0, y0, evaluate(t0, y0, vehicle, env, 0)[1])
 
     def rows(n):
@@ -238,12 +244,12 @@ def simulate(
         jnp.asarray(phase0),
         t0,
         jnp.zeros((n_events,), dtype=bool),
-        jnp.asarray(False),
+        ~finite0,
         jnp.full((n_events,), jnp.inf),
         rows(n_events),
         jnp.where(jnp.arange(n_phases) == phase0, t0, jnp.inf),
         rows(n_phases),
-        jnp.asarray(FlightStatus.ok.value),
+        jnp.where(finite0, FlightStatus.ok.value, FlightStatus.nonfinite.value),
     )
     final, outs = jax.lax.scan(segment, carry0, None, length=n_segments)
     t_final, y_final, phase_final, _, fired, _, ev_t, ev_y, ph_t, ph_y, status = final
@@ -277,6 +283,22 @@ def simulate(
         num_steps=jnp.sum(seg_steps),
         vehicle=vehicle,
         env=env,
+    )
+
+
+def _all_finite(tree):
+    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(leaf)) for leaf in jax.tree.leaves(tree)]))
+
+
+def _stand_in(y: FlightState) -> FlightState:
+    """A finite state of y's structure: on the equator at radius a, identity attitude."""
+    return FlightState(
+        r_i=jnp.array([WGS84_A, 0.0, 0.0]),
+        v_i=jnp.zeros(3),
+        q_ib=jnp.array([1.0, 0.0, 0.0, 0.0]),
+        w_b=jnp.zeros(3),
+        m=jnp.ones(()),
+        extra=jax.tree.map(jnp.zeros_like, y.extra),
     )
 
 
@@ -329,7 +351,7 @@ def _diffrax_event(events, phased: bool):
 
 
 def _status(result, y_end):
-    finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(leaf)) for leaf in jax.tree.leaves(y_end)]))
+    finite = _all_finite(y_end)
     code = jnp.where(
         result == diffrax.RESULTS.successful,
         FlightStatus.ok.value,

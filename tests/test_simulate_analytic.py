@@ -1,0 +1,396 @@
+"""`simulate` against closed-form solutions, and its input validation.
+
+Every reference here is analytic, never an earlier output of the code:
+
+- Kepler orbit (inverse-square gravity, vacuum, no aerodynamics): energy and angular
+  momentum conserved, positions from Kepler's equation, the apse passages located by events
+  at the times Kepler's equation gives, period 2 pi sqrt(a^3 / mu), return to the start
+  after one period.
+- Torque-free rigid body (Euler's equations with M = 0): the axisymmetric top's closed-form
+  body rates w_b(t) (transverse rate precessing at lambda = (I_t - I_x) / I_t p) and, for an
+  asymmetric body with a full inertia tensor, rotational kinetic energy and the inertial
+  angular momentum vector H_i = C_ib J w_b conserved.
+- Drag-free ballistic flight over a flat Earth with uniform gravity: apogee at v_up / g and
+  v_up^2 / (2 g), impact at 2 v_up / g and 2 v_up v_n / g downrange, by the `Apogee` and
+  `GroundImpact` events; samples after impact invalid.
+- Convergence order of the fixed-step solvers (Euler 1, Heun 2, Bosh3 3, Tsit5 5, Dopri8 8)
+  from the error against Kepler's equation as dt halves.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import launchjax  # noqa: F401  (turns on float64)
+from launchjax import quaternion as quat
+from launchjax.atmosphere import Vacuum
+from launchjax.dynamics import FlightState
+from launchjax.environment import Environment
+from launchjax.events import Apogee, ConditionEvent, GroundImpact
+from launchjax.initial import initial_state
+from launchjax.simulate import Tolerance, simulate
+from launchjax.trajectory import FlightStatus
+from launchjax.vehicle import RigidBody
+
+# --- Kepler orbit ---------------------------------------------------------------------------
+
+KEPLER_ENV = Environment.spherical(omega=0.0, atmosphere=Vacuum())  # PointMassGravity, WGS 84 mu
+MU = float(KEPLER_ENV.gravity.mu)
+R_PERIGEE = 6678e3  # [m]
+ECC = 0.1
+SMA = R_PERIGEE / (1.0 - ECC)  # semi-major axis a [m]
+P_SEMI = SMA * (1.0 - ECC**2)  # semi-latus rectum p [m]
+PERIOD = 2.0 * np.pi * np.sqrt(SMA**3 / MU)  # [s]
+MEAN_MOTION = 2.0 * np.pi / PERIOD  # [rad/s]
+POINT = RigidBody(1.0, [1.0, 1.0, 1.0])  # no aerodynamics by default
+
+
+def _orbit_state(nu):
+    """Position [m] and velocity [m/s] at true anomaly nu, orbit in the x-y plane, perigee +x."""
+    r = P_SEMI / (1.0 + ECC * np.cos(nu))
+    v_r = np.sqrt(MU / P_SEMI) * ECC * np.sin(nu)
+    v_t = np.sqrt(MU / P_SEMI) * (1.0 + ECC * np.cos(nu))
+    c, s = np.cos(nu), np.sin(nu)
+    return np.array([r * c, r * s, 0.0]), np.array([v_r * c - v_t * s, v_r * s + v_t * c, 0.0])
+
+
+def _mean_anomaly(nu):
+    ecc_anomaly = 2.0 * np.arctan(np.sqrt((1.0 - ECC) / (1.0 + ECC)) * np.tan(nu / 2.0))
+    return ecc_anomaly - ECC * np.sin(ecc_anomaly)
+
+
+def _kepler_position(mean_anomaly):
+    """Position [m] at the given mean anomalies (Kepler's equation by Newton, to round-off)."""
+    m = np.asarray(mean_anomaly, dtype=float)
+    e_anom = m.copy()
+    for _ in range(30):
+        e_anom = e_anom - (e_anom - ECC * np.sin(e_anom) - m) / (1.0 - ECC * np.cos(e_anom))
+    return np.stack(
+        [
+            SMA * (np.cos(e_anom) - ECC),
+            SMA * np.sqrt(1.0 - ECC**2) * np.sin(e_anom),
+            np.zeros_like(e_anom),
+        ],
+        axis=-1,
+    )
+
+
+def _state(r_i, v_i, w_b=(0.0, 0.0, 0.0), q_ib=(1.0, 0.0, 0.0, 0.0), m=1.0):
+    return FlightState(
+        r_i=jnp.asarray(r_i, dtype=float),
+        v_i=jnp.asarray(v_i, dtype=float),
+        q_ib=jnp.asarray(q_ib, dtype=float),
+        w_b=jnp.asarray(w_b, dtype=float),
+        m=jnp.asarray(m, dtype=float),
+    )
+
+
+NU0 = 0.5  # true anomaly at t = 0 [rad]: after perigee, so no event is armed at the start
+T_APOAPSIS = (np.pi - _mean_anomaly(NU0)) / MEAN_MOTION
+T_PERIGEE = (2.0 * np.pi - _mean_anomaly(NU0)) / MEAN_MOTION
+KEPLER_TS = np.linspace(0.0, PERIOD, 101)
+
+# Radial velocity r.v/|r| [m/s] falls through 0 at apoapsis; y_i rises through 0 at perigee.
+APOAPSIS = ConditionEvent(
+    lambda t, y, d: jnp.dot(y.r_i, y.v_i) / jnp.linalg.norm(y.r_i), name="apoapsis", direction=False
+)
+PERIGEE = ConditionEvent(lambda t, y, d: y.r_i[1], name="perigee", direction=True)
+
+
+@pytest.fixture(scope="module")
+def orbit():
+    r0, v0 = _orbit_state(NU0)
+    run = jax.jit(
+        lambda y0: simulate(
+            POINT,
+            KEPLER_ENV,
+            y0,
+            t1=PERIOD,
+            ts=KEPLER_TS,
+            events=(APOAPSIS, PERIGEE),
+            tolerance=Tolerance().scaled(1e-3),
+        )
+    )
+    return run(_state(r0, v0)), r0, v0
+
+
+def test_kepler_energy_and_angular_momentum_conserved(orbit):
+    traj, _, _ = orbit
+    assert int(traj.status) == FlightStatus.ok
+    r, v = np.asarray(traj.ys.r_i), np.asarray(traj.ys.v_i)
+    energy = 0.5 * np.sum(v**2, axis=1) - MU / np.linalg.norm(r, axis=1)
+    h = np.cross(r, v)
+    assert np.allclose(energy[0], -MU / (2.0 * SMA), rtol=1e-13)
+    energy_drift = np.max(np.abs(energy / energy[0] - 1.0))
+    h_drift = np.max(np.linalg.norm(h - h[0], axis=1)) / np.linalg.norm(h[0])
+    assert energy_drift < 1e-9, energy_drift  # measured 7e-14
+    assert h_drift < 1e-9, h_drift  # measured 4e-14
+
+
+def test_kepler_positions_match_keplers_equation(orbit):
+    traj, _, _ = orbit
+    ref = _kepler_position(_mean_anomaly(NU0) + MEAN_MOTION * KEPLER_TS)
+    err = np.max(np.linalg.norm(np.asarray(traj.ys.r_i) - ref, axis=1))
+    assert err < 1e-4, err  # [m] over one period (measured 2.3e-6 m)
+
+
+def test_kepler_returns_to_start_after_one_period(orbit):
+    traj, r0, v0 = orbit
+    assert float(traj.t_final) == pytest.approx(PERIOD, abs=1e-9)
+    assert np.linalg.norm(np.asarray(traj.y_final.r_i) - r0) < 1e-5  # [m], measured 2.3e-6
+    assert np.linalg.norm(np.asarray(traj.y_final.v_i) - v0) < 1e-8  # [m/s], measured 2.5e-9
+
+
+def test_kepler_apse_events_and_period(orbit):
+    traj, _, _ = orbit
+    apo, peri = traj.events["apoapsis"], traj.events["perigee"]
+    assert bool(apo.occurred) and bool(peri.occurred)
+    assert abs(float(apo.t) - T_APOAPSIS) < 1e-8  # [s], measured 2.6e-10
+    assert abs(float(peri.t) - T_PERIGEE) < 1e-8
+    measured_period = 2.0 * (float(peri.t) - float(apo.t))
+    assert measured_period == pytest.approx(2.0 * np.pi * np.sqrt(SMA**3 / MU), rel=1e-11)
+    r_apoapsis = SMA * (1.0 + ECC)
+    assert np.allclose(apo.state.r_i, [-r_apoapsis, 0.0, 0.0], atol=1e-5)
+    assert np.allclose(peri.state.r_i, [R_PERIGEE, 0.0, 0.0], atol=1e-5)
+    v_perigee = np.sqrt(MU * (1.0 + ECC) / R_PERIGEE)
+    assert np.allclose(peri.state.v_i, [0.0, v_perigee, 0.0], atol=1e-8)
+
+
+# --- Torque-free rigid body -----------------------------------------------------------------
+
+# No gravity, no air: translation is uniform and no torque acts (the model has no
+# gravity-gradient torque), so Euler's equations J w' = -w x (J w) hold exactly.
+FREE_ENV = Environment.flat(g=0.0)
+SPIN_TS = np.linspace(0.0, 20.0, 81)
+
+
+def _spin(inertia, w0):
+    veh = RigidBody(10.0, inertia)
+    y0 = initial_state(
+        FREE_ENV,
+        latitude=0.0,
+        longitude=0.0,
+        altitude=1000.0,
+        mass=10.0,
+        euler_ned=(0.3, -0.2, 1.1),
+        body_rates=w0,
+    )
+    return simulate(
+        veh, FREE_ENV, y0, t1=SPIN_TS[-1], ts=SPIN_TS, events=(), tolerance=Tolerance().scaled(1e-3)
+    )
+
+
+def _angular_momentum_i(traj, inertia):
+    c_ib = np.asarray(jax.vmap(quat.dcm_from_quat)(traj.ys.q_ib))
+    return np.einsum("nij,jk,nk->ni", c_ib, inertia, np.asarray(traj.ys.w_b))
+
+
+def test_axisymmetric_top_precesses_at_closed_form_rate():
+    ix, it = 1.2, 3.0
+    p, q0, r0 = 2.0, 0.4, -0.7
+    traj = _spin([ix, it, it], (p, q0, r0))
+    assert int(traj.status) == FlightStatus.ok
+    lam = (it - ix) / it * p  # body-frame precession rate of (q, r) [rad/s]
+    t = SPIN_TS
+    w_ref = np.stack(
+        [
+            np.full_like(t, p),
+            q0 * np.cos(lam * t) + r0 * np.sin(lam * t),
+            r0 * np.cos(lam * t) - q0 * np.sin(lam * t),
+        ],
+        axis=1,
+    )
+    err = np.max(np.abs(np.asarray(traj.ys.w_b) - w_ref))
+    assert err < 1e-9, err  # [rad/s] over 20 s (~4 precession periods); measured 1.2e-12
+    h_i = _angular_momentum_i(traj, np.diag([ix, it, it]))
+    assert np.max(np.linalg.norm(h_i - h_i[0], axis=1)) / np.linalg.norm(h_i[0]) < 1e-9
+    q_norm = np.linalg.norm(np.asarray(traj.ys.q_ib), axis=1)
+    assert np.max(np.abs(q_norm - 1.0)) < 1e-12
+
+
+def test_asymmetric_top_conserves_energy_and_inertial_angular_momentum():
+    # A full (non-diagonal) tensor: principal moments 2, 3, 4.5 kg m^2 in rotated axes.
+    c = np.asarray(quat.dcm_from_quat(quat.quat_from_euler321(0.4, -0.3, 0.7)))
+    inertia = c @ np.diag([2.0, 3.0, 4.5]) @ c.T
+    inertia = 0.5 * (inertia + inertia.T)
+    w0 = np.array([0.3, 1.2, -0.4])  # tumbling near the intermediate axis
+    traj = _spin(inertia, w0)
+    assert int(traj.status) == FlightStatus.ok
+    w = np.asarray(traj.ys.w_b)
+    energy = 0.5 * np.einsum("ni,ij,nj->n", w, inertia, w)
+    h_i = _angular_momentum_i(traj, inertia)
+    assert np.max(np.abs(energy / energy[0] - 1.0)) < 1e-9
+    assert np.max(np.linalg.norm(h_i - h_i[0], axis=1)) / np.linalg.norm(h_i[0]) < 1e-9
+    # The body rates really do move (this is not a trivially steady spin).
+    assert np.ptp(w[:, 0]) > 0.1
+
+
+# --- Drag-free ballistic flight over a flat Earth ------------------------------------------
+
+G = 9.80665
+V_NORTH, V_UP = 60.0, 50.0  # [m/s]
+BALLISTIC_TS = np.linspace(0.0, 12.0, 121)  # impact at 2 v_up / g = 10.197 s
+
+
+@pytest.fixture(scope="module")
+def ballistic():
+    env = Environment.flat(G)
+    veh = RigidBody(2.0, [0.1, 0.1, 0.1])
+    y0 = initial_state(
+        env,
+        latitude=0.0,
+        longitude=0.0,
+        altitude=0.0,
+        mass=2.0,
+        velocity_ned=(V_NORTH, 0.0, -V_UP),
+    )
+    run = jax.jit(
+        lambda y0: simulate(
+            veh, env, y0, t1=BALLISTIC_TS[-1], ts=BALLISTIC_TS, events=(Apogee(), GroundImpact())
+        )
+    )
+    return run(y0), env
+
+
+def test_ballistic_apogee_event(ballistic):
+    traj, env = ballistic
+    apo = traj.events["apogee"]
+    assert bool(apo.occurred)
+    assert abs(float(apo.t) - V_UP / G) < 1e-9  # [s], measured 2e-15
+    height = float(apo.state.r_i[0] - env.shape.radius)
+    assert height == pytest.approx(V_UP**2 / (2.0 * G), abs=1e-7)
+    assert np.allclose(apo.state.v_i, [0.0, 0.0, V_NORTH], atol=1e-9)
+
+
+def test_ballistic_impact_event_and_range(ballistic):
+    traj, env = ballistic
+    hit = traj.events["ground_impact"]
+    t_impact = 2.0 * V_UP / G
+    assert bool(hit.occurred)
+    assert int(traj.status) == FlightStatus.event
+    # measured 6e-11 s: the flat-Earth height x_e - R resolves ~1e-9 m (ulp of 6.4e6 m)
+    assert abs(float(hit.t) - t_impact) < 1e-9  # [s]
+    assert float(traj.t_final) == float(hit.t)
+    downrange = float(hit.state.r_i[2])  # flat Earth: north = +z_e
+    assert downrange == pytest.approx(2.0 * V_UP * V_NORTH / G, abs=1e-7)
+    assert float(hit.state.r_i[0] - env.shape.radius) == pytest.approx(0.0, abs=1e-7)
+    assert np.allclose(hit.state.v_i, [-V_UP, 0.0, V_NORTH], atol=1e-9)
+
+
+def test_ballistic_samples_follow_parabola_and_are_invalid_after_impact(ballistic):
+    traj, env = ballistic
+    t = BALLISTIC_TS
+    t_impact = 2.0 * V_UP / G
+    valid = np.asarray(traj.valid)
+    np.testing.assert_array_equal(valid, t <= t_impact)
+    ch = traj.channels()
+    h_ref = V_UP * t - 0.5 * G * t**2
+    assert np.max(np.abs(np.asarray(ch["altitude_m"])[valid] - h_ref[valid])) < 1e-7
+    assert np.max(np.abs(np.asarray(ch["v_d_m_s"])[valid] - (G * t - V_UP)[valid])) < 1e-9
+    # After impact every sample holds the final (impact) state.
+    after = np.asarray(traj.ys.r_i)[~valid]
+    assert after.shape[0] > 0
+    assert np.allclose(after, np.asarray(traj.y_final.r_i)[None], rtol=0, atol=0)
+
+
+# --- Convergence order of the fixed-step solvers ---------------------------------------------
+
+ORDER_T1 = PERIOD / 2.0  # perigee to apoapsis
+ORDER_CASES = {
+    # solver: (nominal order, numbers of steps over ORDER_T1; asymptotic, above round-off)
+    "euler": (1, (2000, 4000, 8000)),
+    "heun": (2, (200, 400, 800)),
+    "bosh3": (3, (100, 200, 400)),
+    "tsit5": (5, (128, 256, 512)),
+    "dopri8": (8, (8, 16, 32)),
+}
+
+
+@pytest.mark.parametrize("solver", list(ORDER_CASES))
+def test_fixed_step_convergence_order(solver):
+    order, steps = ORDER_CASES[solver]
+    r0, v0 = _orbit_state(0.0)
+    y0 = _state(r0, v0)
+    ref = _kepler_position(MEAN_MOTION * ORDER_T1)
+    run = jax.jit(
+        lambda dt: (
+            simulate(
+                POINT,
+                KEPLER_ENV,
+                y0,
+                t1=ORDER_T1,
+                ts=jnp.array([0.0, ORDER_T1]),
+                events=(),
+                solver=solver,
+                dt=dt,
+            ).y_final.r_i
+        )
+    )
+    errors = np.array([np.linalg.norm(np.asarray(run(ORDER_T1 / n)) - ref) for n in steps])
+    assert np.all(errors > 1e-7), errors  # stay well above round-off (~1e-9 m)
+    observed = np.log2(errors[:-1] / errors[1:])
+    assert np.all(np.abs(observed - order) < 0.5), (solver, errors, observed)
+
+
+# --- Input validation -----------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def pad():
+    env = Environment.flat(G)
+    y0 = initial_state(env, latitude=0.0, longitude=0.0, altitude=10.0, mass=1.0)
+    return RigidBody(1.0, [1.0, 1.0, 1.0]), env, y0
+
+
+@pytest.mark.parametrize("t0, t1", [(0.0, 0.0), (5.0, 1.0)])
+def test_rejects_t1_not_after_t0(pad, t0, t1):
+    veh, env, y0 = pad
+    with pytest.raises(ValueError, match="t1"):
+        simulate(veh, env, y0, t0=t0, t1=t1)
+
+
+def test_rejects_unknown_solver(pad):
+    veh, env, y0 = pad
+    with pytest.raises(ValueError, match="solver"):
+        simulate(veh, env, y0, t1=1.0, solver="rk45")
+
+
+@pytest.mark.parametrize("ts", [[-0.5, 0.5], [0.0, 1.5], [0.5, 0.2]])
+def test_rejects_ts_outside_interval(pad, ts):
+    veh, env, y0 = pad
+    with pytest.raises(ValueError, match="ts"):
+        simulate(veh, env, y0, t1=1.0, ts=jnp.asarray(ts))
+
+
+@pytest.mark.parametrize("leaf", ["r_i", "v_i", "q_ib", "w_b", "m"])
+def test_rejects_nan_in_concrete_y0(pad, leaf):
+    veh, env, y0 = pad
+    bad = y0.__class__(
+        **{
+            name: (getattr(y0, name) * jnp.nan if name == leaf else getattr(y0, name))
+            for name in ("r_i", "v_i", "q_ib", "w_b", "m", "extra")
+        }
+    )
+    with pytest.raises(ValueError, match=f"y0.{leaf}"):
+        simulate(veh, env, bad, t1=1.0)
+
+
+def test_initial_state_rejects_nan_velocity():
+    with pytest.raises(ValueError, match="velocity_ned"):
+        initial_state(
+            Environment.flat(G),
+            latitude=0.0,
+            longitude=0.0,
+            altitude=0.0,
+            mass=1.0,
+            velocity_ned=(jnp.nan, 0.0, 0.0),
+        )
+
+
+def test_rejects_duplicate_event_names(pad):
+    veh, env, y0 = pad
+    with pytest.raises(ValueError, match="event names"):
+        simulate(veh, env, y0, t1=1.0, events=(GroundImpact(), GroundImpact(altitude=5.0)))
