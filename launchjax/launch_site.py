@@ -3,7 +3,7 @@
 The vehicle stands vertically (body x along the local geodetic up), at rest relative to the
 Earth, with its pitch plane towards the launch azimuth A: as 3-2-1 Euler angles w.r.t. NED,
 (yaw, pitch, roll) = (A, 90 deg, 0). Pitching nose-down (negative body-y rotation) from there
-tilts the nose towards A; body +z points away from A, body +y to the right of A.
+tilts the nose towards A; body +z points towards A (downrange), body +y to the right of A.
 """
 
 from __future__ import annotations

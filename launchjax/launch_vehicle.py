@@ -9,6 +9,7 @@ reference point (the base of the first stage, x towards the nose).
 Flight sequence (phases; `simulate` integrates each as its own diffrax segment):
 
     0          pad hold: fixed to the rotating Earth, engines running, until thrust > weight
+               (a vehicle that never gets there burns out on the pad and stays there)
     1 + 2k     stage k burning, until its propellant is spent (state event: burnout)
     2 + 2k     stage k coasting for `coast_time`, then separation: the stage's dry mass is
                dropped (velocity unchanged, so momentum is continuous) and stage k + 1 ignites.
@@ -188,8 +189,11 @@ class LaunchVehicle(AbstractVehicle):
     def held(self, phase):
         return phase == 0
 
-    def _burning(self, phase):
-        return (phase == 0) | (phase % 2 == 1)
+    def _burning(self, phase, m):
+        # On the pad the engines run only while the first stage has propellant left: a vehicle
+        # that never reaches T/W > 1 burns out on the pad and stays there at its burnout mass.
+        on_pad = (phase == 0) & (m > self.burnout_mass(0))
+        return on_pad | (phase % 2 == 1)
 
     def initial_phase(self, t, state, diag):
         return jnp.where(self._liftoff_margin(diag, state.m) > 0, 1, 0)
@@ -231,7 +235,9 @@ class LaunchVehicle(AbstractVehicle):
     def jump_times(self):
         times = [jnp.ravel(self.command.jump_times())]
         for s in self.stages:
-            times += [s.throttle.times[1:-1], jnp.ravel(s.engine_out_time)]
+            # Every knot, the end ones included: past them the throttle is clamped, so
+            # the slope changes there too.
+            times += [s.throttle.times, jnp.ravel(s.engine_out_time)]
         return jnp.concatenate(times)
 
     # --- mass properties and loads ---------------------------------------------------------
@@ -247,7 +253,7 @@ class LaunchVehicle(AbstractVehicle):
 
     def loads(self, t, state, cond, cg_b, phase):
         command, roll_moment = self.command(t, state, cond)
-        burning = self._burning(phase)
+        burning = self._burning(phase, state.m)
 
         def stage_loads(stage: Stage):
             thrust, m_dot = stage.thrust_magnitude(t, cond.atmosphere.pressure, burning)

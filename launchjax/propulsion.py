@@ -132,8 +132,8 @@ class Engine(eqx.Module):
 class ThrottleSchedule(eqx.Module):
     """Throttle tau(t) in [0, 1], piecewise linear over mission time, clamped at the ends.
 
-    Its interior knots are slope discontinuities of the vector field: `simulate` declares
-    them as jump times. Default: full throttle always.
+    Its knots (the end ones too, where the clamping starts) are slope discontinuities of the
+    vector field: `simulate` declares them as jump times. Default: full throttle always.
     """
 
     times: Float[Array, " n"]

@@ -52,19 +52,20 @@ def _engine(t: Table) -> Engine:
 
 
 def _inertia(t: Table, key: str):
-    raw = np.asarray(t.data.get(key, []), dtype=float)
-    return t.vector(key, (3, 3) if raw.ndim == 2 else (3,))
+    try:
+        ndim = np.ndim(np.asarray(t.data.get(key, []), dtype=float))
+    except (TypeError, ValueError):
+        ndim = 1  # not numbers: t.vector names the key and the value
+    return t.vector(key, (3, 3) if ndim == 2 else (3,))
 
 
 def _mass(t: Table, m_empty: float, m_full: float) -> LinearMassProperties:
-    props = LinearMassProperties(
-        m_empty,
-        m_full,
-        t.vector("cg_empty_m", (3,)),
-        t.vector("cg_full_m", (3,)),
-        _inertia(t, "inertia_empty_kg_m2"),
-        _inertia(t, "inertia_full_kg_m2"),
-    )
+    cg_empty, cg_full = t.vector("cg_empty_m", (3,)), t.vector("cg_full_m", (3,))
+    j_empty, j_full = _inertia(t, "inertia_empty_kg_m2"), _inertia(t, "inertia_full_kg_m2")
+    try:
+        props = LinearMassProperties(m_empty, m_full, cg_empty, cg_full, j_empty, j_full)
+    except ValueError as err:  # e.g. a principal moment <= 0
+        raise ScenarioError(f"{t.path}: {err}") from err
     t.done()
     return props
 
@@ -103,11 +104,12 @@ def _command(t: Table):
         )
     else:
         times = t.vector("times_s", (None,))
-        out = GimbalSchedule(
-            times,
-            t.vector("pitch_deg", (len(times),)) * DEG,
-            t.vector("yaw_deg", (len(times),)) * DEG,
-        )
+        pitch = t.vector("pitch_deg", (len(times),)) * DEG
+        yaw = t.vector("yaw_deg", (len(times),)) * DEG
+        try:
+            out = GimbalSchedule(times, pitch, yaw)
+        except ValueError as err:  # e.g. times not increasing
+            raise ScenarioError(f"{t.path}: {err}") from err
     t.done()
     return out
 
