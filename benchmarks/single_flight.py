@@ -48,9 +48,8 @@ def main(argv=None) -> None:
         rows.append(record)
     print(f"\n{'scenario':12s} {'compile [s]':>12s} {'run median [ms]':>16s} {'steps':>7s}")
     for r in rows:
-        print(
-            f"{r['scenario']:12s} {r['compile_s']:12.2f} {1e3 * r['median_s']:16.3f} {r['solver_steps']:7d}"
-        )
+        run_ms = 1e3 * r["median_s"]
+        print(f"{r['scenario']:12s} {r['compile_s']:12.2f} {run_ms:16.3f} {r['solver_steps']:7d}")
 
 
 if __name__ == "__main__":

@@ -59,7 +59,7 @@ __all__ = [
 class AirData(eqx.Module):
     """Air data at one state. Angles [rad], speeds [m/s], rates [rad/s] in body axes."""
 
-    v_air_b: Float[Array, 3]  # air-relative velocity of the vehicle, body axes [m/s]
+    v_air_b: Float[Array, "3"]  # air-relative velocity of the vehicle, body axes [m/s]
     airspeed: Float[Array, ""]  # true airspeed [m/s]
     mach: Float[Array, ""]
     qbar: Float[Array, ""]  # dynamic pressure 1/2 rho V^2 [Pa]
@@ -67,8 +67,8 @@ class AirData(eqx.Module):
     beta: Float[Array, ""]
     alpha_total: Float[Array, ""]
     density: Float[Array, ""]  # [kg/m^3]
-    w_air_b: Float[Array, 3]  # body rate relative to the air mass (the rotating Earth)
-    w_b: Float[Array, 3]  # inertial body rate
+    w_air_b: Float[Array, "3"]  # body rate relative to the air mass (the rotating Earth)
+    w_b: Float[Array, "3"]  # inertial body rate
 
 
 def air_data(v_air_b, density, speed_of_sound, w_air_b, w_b) -> AirData:
@@ -100,7 +100,7 @@ class AbstractAerodynamics(eqx.Module):
     """Aerodynamic loads: `loads(air, cg_b) -> (F_b [N], M_b about the CG [N m])`."""
 
     @abc.abstractmethod
-    def loads(self, air: AirData, cg_b: Float[Array, 3]) -> tuple[Array, Array]:
+    def loads(self, air: AirData, cg_b: Float[Array, "3"]) -> tuple[Array, Array]:
         """Force and moment about the CG, body axes."""
 
 
@@ -254,7 +254,7 @@ class WindAxisTables(AbstractAerodynamics):
     area: Float[Array, ""]
     span: Float[Array, ""]
     chord: Float[Array, ""]
-    r_ref: Float[Array, 3]
+    r_ref: Float[Array, "3"]
 
     def __init__(self, alpha, beta, mach, cl, cd, cy, cll, cm, cn, area, span, chord, r_ref):
         self.alpha = _knots("alpha", alpha)

@@ -50,10 +50,10 @@ to 1 with time constant 1/(2k) without affecting the rotation it represents."""
 class FlightState(eqx.Module):
     """The integrated state of one flight (see the module docstring for units and frames)."""
 
-    r_i: Float[Array, 3]
-    v_i: Float[Array, 3]
-    q_ib: Float[Array, 4]
-    w_b: Float[Array, 3]
+    r_i: Float[Array, "3"]
+    v_i: Float[Array, "3"]
+    q_ib: Float[Array, "4"]
+    w_b: Float[Array, "3"]
     m: Float[Array, ""]
     extra: PyTree = eqx.field(default_factory=lambda: jnp.zeros(0))
 
@@ -61,7 +61,7 @@ class FlightState(eqx.Module):
 class Diagnostics(Conditions):
     """Everything the vector field computes at one state, for outputs and events."""
 
-    cg_b: Float[Array, 3]  # CG position in body reference coordinates [m]
+    cg_b: Float[Array, "3"]  # CG position in body reference coordinates [m]
     inertia_b: Float[Array, "3 3"]  # inertia about the CG [kg m^2]
     loads: Loads
     phase: Int[Array, ""]  # flight-sequence phase
@@ -94,6 +94,7 @@ def conditions(t, y: FlightState, env: Environment) -> Conditions:
         wind_n=wind_n,
         air=air_data(v_air_b, atm.density, atm.speed_of_sound, w_air_b, y.w_b),
         gravity_i=env.gravity.acceleration(y.r_i),
+        omega_i=omega_i,
     )
 
 

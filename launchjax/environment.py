@@ -53,11 +53,11 @@ class AbstractEarthShape(eqx.Module):
     """Geodetic coordinates of ECEF positions and the local NED axes."""
 
     @abc.abstractmethod
-    def geodetic(self, r_e: Float[Array, 3]) -> tuple[Array, Array, Array]:
+    def geodetic(self, r_e: Float[Array, "3"]) -> tuple[Array, Array, Array]:
         """(latitude [rad], longitude [rad], height [m]) of an ECEF position [m]."""
 
     @abc.abstractmethod
-    def ecef(self, lat, lon, h) -> Float[Array, 3]:
+    def ecef(self, lat, lon, h) -> Float[Array, "3"]:
         """ECEF position [m] of a geodetic point."""
 
     @abc.abstractmethod
@@ -185,7 +185,7 @@ class Environment(eqx.Module):
         """C_ei(t) = R3(Omega(t)), mapping ECI-expressed vectors into ECEF."""
         return frames.dcm_ei(self.rotation_angle(t))
 
-    def omega_i(self) -> Float[Array, 3]:
+    def omega_i(self) -> Float[Array, "3"]:
         """Earth's angular velocity vector [rad/s] (ECI = ECEF components)."""
         return jnp.stack([0.0, 0.0, jnp.asarray(self.omega, dtype=float)])
 
@@ -193,8 +193,8 @@ class Environment(eqx.Module):
 class Conditions(eqx.Module):
     """The environment as seen from the vehicle at one state (what loads and laws may use)."""
 
-    r_e: Float[Array, 3]  # ECEF position [m]
-    v_e: Float[Array, 3]  # Earth-relative velocity, ECEF axes [m/s]
+    r_e: Float[Array, "3"]  # ECEF position [m]
+    v_e: Float[Array, "3"]  # Earth-relative velocity, ECEF axes [m/s]
     latitude: Float[Array, ""]  # geodetic [rad]
     longitude: Float[Array, ""]  # [rad]
     altitude: Float[Array, ""]  # geodetic height [m]
@@ -202,6 +202,7 @@ class Conditions(eqx.Module):
     dcm_ei: Float[Array, "3 3"]  # ECI -> ECEF
     dcm_ib: Float[Array, "3 3"]  # body -> ECI
     atmosphere: AtmosphereState
-    wind_n: Float[Array, 3]  # wind velocity, NED [m/s]
+    wind_n: Float[Array, "3"]  # wind velocity, NED [m/s]
     air: AirData
-    gravity_i: Float[Array, 3]  # gravitational acceleration, ECI [m/s^2]
+    gravity_i: Float[Array, "3"]  # gravitational acceleration, ECI [m/s^2]
+    omega_i: Float[Array, "3"]  # Earth's angular velocity, ECI [rad/s]

@@ -71,12 +71,12 @@ class Stage(eqx.Module):
     n_engines: int = eqx.field(static=True)
     massprops: AbstractMassProperties
     aero: AbstractAerodynamics
-    gimbal_point: Float[Array, 3]
+    gimbal_point: Float[Array, "3"]
     actuator: GimbalActuator
     throttle: ThrottleSchedule
     engine_out_time: Float[Array, ""]
     coast_time: Float[Array, ""]
-    misalignment: Float[Array, 2]
+    misalignment: Float[Array, "2"]
 
     def __init__(
         self,
@@ -199,11 +199,17 @@ class LaunchVehicle(AbstractVehicle):
         return jnp.where(self._liftoff_margin(diag, state.m) > 0, 1, 0)
 
     def _liftoff_margin(self, diag, m):
-        """Thrust along local up minus weight [N] at mass m [kg]."""
+        """Thrust along local up minus the pad's hold-down need [N] at mass m [kg].
+
+        Held to the rotating Earth the vehicle needs the specific force
+        omega x (omega x r) - g; the pad lets go when thrust exceeds its upward part
+        (weight less the centrifugal relief).
+        """
         up_i = -(diag.dcm_ei.T @ diag.dcm_ne.T)[:, 2]
         thrust_up = (diag.dcm_ib @ diag.loads.thrust_b) @ up_i
-        weight = -(diag.gravity_i @ up_i) * m
-        return thrust_up - weight
+        r_i = diag.dcm_ei.T @ diag.r_e
+        centripetal = jnp.cross(diag.omega_i, jnp.cross(diag.omega_i, r_i))
+        return thrust_up - m * ((centripetal - diag.gravity_i) @ up_i)
 
     def phase_end(self, phase, t, state, diag, t_phase):
         k = self._stage_index(phase)

@@ -51,7 +51,7 @@ class AbstractMassProperties(eqx.Module):
     """Centre of mass and inertia tensor as functions of the current total mass m [kg]."""
 
     @abc.abstractmethod
-    def cg(self, m: Float[ArrayLike, ""]) -> Float[Array, 3]:
+    def cg(self, m: Float[ArrayLike, ""]) -> Float[Array, "3"]:
         """CG position [m], body axes, relative to the body reference point."""
 
     @abc.abstractmethod
@@ -74,7 +74,7 @@ class RigidMassProperties(AbstractMassProperties):
     """
 
     inertia_b: Float[Array, "3 3"]
-    cg_b: Float[Array, 3]
+    cg_b: Float[Array, "3"]
 
     def __init__(self, inertia: ArrayLike, cg: ArrayLike = (0.0, 0.0, 0.0)):
         self.inertia_b = inertia_matrix(inertia)
@@ -104,8 +104,8 @@ class LinearMassProperties(AbstractMassProperties):
 
     m_empty: Float[Array, ""]
     m_full: Float[Array, ""]
-    cg_empty: Float[Array, 3]
-    cg_full: Float[Array, 3]
+    cg_empty: Float[Array, "3"]
+    cg_full: Float[Array, "3"]
     inertia_empty: Float[Array, "3 3"]
     inertia_full: Float[Array, "3 3"]
 

@@ -205,9 +205,14 @@ def simulate(
         next_phase, y_next = vehicle.transition(phase, t_end, y_end)
         next_phase = jnp.where(phase_ended, next_phase, phase)
         y_next = _select(phase_ended, y_next, y_end)
-        entered = phase_ended & (jnp.arange(n_phases) == next_phase)
+        # Every phase in (phase, next_phase] is entered now (a transition may skip a phase,
+        # e.g. a burnout with no coast separates at once); skipped ones get the state before
+        # the jump, the one landed in the state after it.
+        index = jnp.arange(n_phases)
+        entered = phase_ended & (index > phase) & (index <= next_phase)
+        landed = entered & (index == next_phase)
         ph_t = jnp.where(entered, t_end, ph_t)
-        ph_y = _where_rows(entered, y_next, ph_y)
+        ph_y = _where_rows(entered & ~landed, y_end, _where_rows(landed, y_next, ph_y))
         seg_status = _status(sol.result, y_end)
         ok = diffrax.is_okay(sol.result) & (seg_status != FlightStatus.nonfinite.value)
         new_done = done | jnp.any(mask & terminal) | (t_end >= t1) | ~ok

@@ -103,14 +103,14 @@ class GimbalActuator(eqx.Module):
         self.time_constant = jnp.asarray(time_constant, dtype=float)
         self.rate_max = jnp.asarray(rate_max, dtype=float)
 
-    def limit(self, command: Float[Array, 2]) -> Array:
+    def limit(self, command: Float[Array, "2"]) -> Array:
         """Smooth radial saturation of a (pitch, yaw) command to the cone delta_max."""
         size = safe_norm(command)
         safe = jnp.where(size > 0, size, 1.0)
         scale = jnp.where(size > 0, smooth_clip(size, self.delta_max) / safe, 1.0)
         return command * scale
 
-    def rate(self, position: Float[Array, 2], command: Float[Array, 2]) -> Array:
+    def rate(self, position: Float[Array, "2"], command: Float[Array, "2"]) -> Array:
         """Actuator state derivative [rad/s] towards the limited command."""
         error = self.limit(command) - position
         return smooth_clip(error / self.time_constant, self.rate_max)

@@ -28,14 +28,14 @@ __all__ = ["Loads", "AbstractVehicle", "RigidBody"]
 class Loads(eqx.Module):
     """Non-gravitational loads on the vehicle at one state, body axes."""
 
-    force_b: Float[Array, 3]  # total force [N]
-    moment_b: Float[Array, 3]  # total moment about the CG [N m]
+    force_b: Float[Array, "3"]  # total force [N]
+    moment_b: Float[Array, "3"]  # total moment about the CG [N m]
     m_dot: Float[Array, ""]  # mass flow [kg/s] (<= 0)
     extra_dot: PyTree  # derivative of the vehicle's extra states
-    aero_force_b: Float[Array, 3]  # aerodynamic part of force_b [N]
-    aero_moment_b: Float[Array, 3]  # aerodynamic part of moment_b [N m]
-    thrust_b: Float[Array, 3]  # propulsive part of force_b [N]
-    gimbal: Float[Array, 2]  # actual (pitch, yaw) gimbal angles [rad] (0 without TVC)
+    aero_force_b: Float[Array, "3"]  # aerodynamic part of force_b [N]
+    aero_moment_b: Float[Array, "3"]  # aerodynamic part of moment_b [N m]
+    thrust_b: Float[Array, "3"]  # propulsive part of force_b [N]
+    gimbal: Float[Array, "2"]  # actual (pitch, yaw) gimbal angles [rad] (0 without TVC)
 
 
 class AbstractVehicle(eqx.Module):
@@ -49,7 +49,7 @@ class AbstractVehicle(eqx.Module):
     """
 
     @abc.abstractmethod
-    def cg(self, m, phase) -> Float[Array, 3]:
+    def cg(self, m, phase) -> Float[Array, "3"]:
         """CG position [m] in body reference coordinates at mass m [kg]."""
 
     @abc.abstractmethod

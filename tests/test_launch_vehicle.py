@@ -368,9 +368,12 @@ def test_pad_hold_below_unit_thrust_to_weight():
 
 
 def test_pad_hold_lifts_off_when_thrust_reaches_weight():
-    # T/W = 0.9 at ignition; T = m g_up once 100 kg are burnt: lift-off at 10/3 s.
+    # T/W = 0.9 at ignition; the pad lets go when thrust reaches m times the upward specific
+    # force that holds the vehicle on the rotating Earth, g_up - omega^2 (r_perp . up)
+    # (weight less the centrifugal relief): once 100 kg are burnt, at 10/3 s.
     env = _environment(omega=WGS84_OMEGA, mu=WGS84_MU)
-    _, up, g_up = _pad_geometry(LATITUDE)
+    r_pad, up, g_up = _pad_geometry(LATITUDE)
+    g_up = g_up - WGS84_OMEGA**2 * (r_pad[0] * up[0] + r_pad[1] * up[1])
     thrust = 0.9 * M_FULL[0] * g_up / 3
     vehicle = _vehicle(thrust=thrust)
     t_liftoff = (M_FULL[0] - 3 * thrust / g_up) / (3 * MDOT[0])
@@ -635,12 +638,6 @@ def test_vehicle_file_gimbal_commands_and_misalignment():
 # --- Known problem in simulate.py --------------------------------------------------------------
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="simulate.py records a phase event only for the phase entered: a burnout with "
-    "coast_time = 0 goes straight to phase + 2 (LaunchVehicle.transition), so burnout_k is "
-    "never recorded, only separation_k",
-)
 def test_burnout_recorded_when_stage_separates_at_once():
     traj = _fly(_vehicle(coast=0.0), _environment())
     assert bool(traj.events["separation_1"].occurred)
