@@ -14,7 +14,7 @@ import pathlib
 import sys
 import time
 
-DEFAULT_SCENARIO = "nesc_06"
+DEFAULT_SCENARIO = "falcon9_ft"
 """Scenario flown by `launchjax run` with no argument."""
 
 
@@ -43,40 +43,9 @@ def _resolve(scenario: str) -> pathlib.Path:
     return known[scenario]
 
 
-def _summary(traj) -> dict:
-    import numpy as np
-
-    ch = {k: np.asarray(v) for k, v in traj.channels().items()}
-    valid = np.asarray(traj.valid)
-    last = np.flatnonzero(valid)[-1]
-    out = {
-        "status": traj.status_name(),
-        "t_final_s": float(traj.t_final),
-        "solver_steps": int(traj.num_steps),
-        "final": {
-            k: float(ch[k][last])
-            for k in (
-                "time_s",
-                "altitude_m",
-                "latitude_rad",
-                "longitude_rad",
-                "speed_earth_m_s",
-                "v_d_m_s",
-                "mach",
-                "qbar_pa",
-            )
-        },
-        "max_qbar_pa": float(ch["qbar_pa"][valid].max()),
-        "events": {
-            name: {"occurred": bool(rec.occurred), "t_s": float(rec.t)}
-            for name, rec in traj.events.items()
-        },
-    }
-    return out
-
-
 def cmd_run(args) -> int:
     from launchjax.scenario import ScenarioError, load_scenario
+    from launchjax.summary import format_summary, summarize
 
     path = _resolve(args.scenario or DEFAULT_SCENARIO)
     try:
@@ -90,23 +59,24 @@ def cmd_run(args) -> int:
     traj = scenario.simulate()
     traj.ts.block_until_ready()
     elapsed = time.perf_counter() - start
-    summary = _summary(traj) | {"scenario": str(path), "wall_time_s": elapsed}
+    summary = summarize(traj) | {"scenario": str(path), "wall_time_s": elapsed}
     stem = out / scenario.name
     traj.to_csv(stem.with_suffix(".csv"))
     traj.to_netcdf(stem.with_suffix(".nc"))
     stem.with_suffix(".json").write_text(json.dumps(summary, indent=2) + "\n")
-    fin = summary["final"]
-    print(f"scenario   {scenario.name}  ({path})")
-    print(f"status     {summary['status']}  t_final = {summary['t_final_s']:.3f} s")
-    print(
-        f"final      altitude {fin['altitude_m']:.3f} m, speed {fin['speed_earth_m_s']:.3f} m/s,"
-        f" Mach {fin['mach']:.3f}"
-    )
-    for name, ev in summary["events"].items():
-        when = f"t = {ev['t_s']:.6f} s" if ev["occurred"] else "did not occur"
-        print(f"event      {name}: {when}")
-    print(f"run time   {elapsed:.2f} s (compilation included), {summary['solver_steps']} steps")
-    print(f"wrote      {stem}.csv, {stem}.nc, {stem}.json")
+    written = [f"{stem}.csv", f"{stem}.nc", f"{stem}.json"]
+    if not args.no_plots:
+        try:
+            from launchjax.plots import flight_plots
+
+            plots = flight_plots(traj, out / "plots", prefix=f"{scenario.name}_")
+            written.append(f"{len(plots)} plots in {out / 'plots'}")
+        except ImportError:
+            written.append("no plots (matplotlib is not installed: pip install launchjax[plot])")
+    print(f"scenario      {scenario.name}: {scenario.title}")
+    print(format_summary(summary))
+    print(f"run time      {elapsed:.2f} s (compilation included)")
+    print("wrote         " + "\n              ".join(written))
     return 0 if summary["status"] in ("ok", "event") else 1
 
 
@@ -132,6 +102,7 @@ def main(argv=None) -> int:
         "scenario", nargs="?", help=f"built-in name or TOML path (default {DEFAULT_SCENARIO})"
     )
     run.add_argument("-o", "--output", default="out", help="output directory (default out/)")
+    run.add_argument("--no-plots", action="store_true", help="skip the plots")
     run.set_defaults(func=cmd_run)
     val = sub.add_parser("validate", help="run the NESC check cases against the references")
     val.add_argument("-o", "--output", default="out/validate", help="output directory")

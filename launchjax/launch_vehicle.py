@@ -39,6 +39,7 @@ from launchjax.propulsion import Engine, ThrottleSchedule
 from launchjax.tvc import (
     AbstractGimbalCommand,
     GimbalActuator,
+    TVCInfo,
     ZeroGimbal,
     thrust_direction_from_pitch_yaw,
 )
@@ -258,18 +259,21 @@ class LaunchVehicle(AbstractVehicle):
         return self._switch(phase, lambda s: s.massprops.inertia(m))
 
     def loads(self, t, state, cond, cg_b, phase):
-        command, roll_moment = self.command(t, state, cond)
         burning = self._burning(phase, state.m)
 
         def stage_loads(stage: Stage):
             thrust, m_dot = stage.thrust_magnitude(t, cond.atmosphere.pressure, burning)
+            lever = stage.gimbal_point - cg_b
+            info = TVCInfo(
+                thrust, lever, stage.massprops.inertia(state.m), stage.actuator.delta_max
+            )
+            command, roll_moment = self.command(t, state, cond, info)
             gimbal = state.extra + stage.misalignment
             thrust_b = thrust * thrust_direction_from_pitch_yaw(gimbal[0], gimbal[1])
             aero_f, aero_m = stage.aero.loads(cond.air, cg_b)
-            thrust_m = jnp.cross(stage.gimbal_point - cg_b, thrust_b)
             return Loads(
                 force_b=aero_f + thrust_b,
-                moment_b=aero_m + thrust_m + jnp.stack([roll_moment, 0.0, 0.0]),
+                moment_b=aero_m + jnp.cross(lever, thrust_b) + jnp.stack([roll_moment, 0, 0]),
                 m_dot=m_dot,
                 extra_dot=stage.actuator.rate(state.extra, command),
                 aero_force_b=aero_f,

@@ -296,8 +296,9 @@ def parse_scenario(data: dict, name: str = "scenario") -> Scenario:
     vehicle_table = top.table("vehicle")
     events = tuple(known[e]() for e in event_names)
     if vehicle_table.data.get("type") == "launch_vehicle":
-        vehicle = parse_launch_vehicle(vehicle_table, _aero_table)
         site = parse_launch_site(top.table("launch_site"))
+        normal = site.plane_normal_i(env, t0)
+        vehicle = parse_launch_vehicle(vehicle_table, _aero_table, normal, float(env.omega))
         try:
             y0 = site.initial_state(env, vehicle, t0)
         except ValueError as err:

@@ -46,6 +46,7 @@ __all__ = [
     "delta_kappa_from_pitch_yaw",
     "thrust_direction_from_pitch_yaw",
     "GimbalActuator",
+    "TVCInfo",
     "AbstractGimbalCommand",
     "ZeroGimbal",
     "ConstantGimbal",
@@ -116,12 +117,22 @@ class GimbalActuator(eqx.Module):
         return smooth_clip(error / self.time_constant, self.rate_max)
 
 
+class TVCInfo(eqx.Module):
+    """What a control law may know of the thrust-vector control at the current state."""
+
+    thrust: Float[Array, ""]  # thrust magnitude [N]
+    lever_b: Float[Array, "3"]  # gimbal point minus CG, body axes [m]
+    inertia_b: Float[Array, "3 3"]  # inertia about the CG [kg m^2]
+    delta_max: Float[Array, ""]  # gimbal cone limit [rad]
+
+
 class AbstractGimbalCommand(eqx.Module):
     """Gimbal (pitch, yaw) command [rad] and roll moment [N m] as a function of the flight."""
 
     @abc.abstractmethod
-    def __call__(self, t, state, diag) -> tuple[Array, Array]:
-        """((pitch, yaw) command [rad], roll moment about body x [N m])."""
+    def __call__(self, t, state, cond, info: TVCInfo) -> tuple[Array, Array]:
+        """((pitch, yaw) command [rad], roll moment about body x [N m]) at time t [s],
+        `state` (FlightState), environment `cond` (Conditions) and TVC data `info`."""
 
     def jump_times(self) -> Array:
         """Times [s] at which the command has kinks or steps (declared to the solver)."""
@@ -131,7 +142,7 @@ class AbstractGimbalCommand(eqx.Module):
 class ZeroGimbal(AbstractGimbalCommand):
     """Gimbal held at zero, no roll moment."""
 
-    def __call__(self, t, state, diag):
+    def __call__(self, t, state, cond, info):
         return jnp.zeros(2), jnp.zeros(())
 
 
@@ -149,7 +160,7 @@ class ConstantGimbal(AbstractGimbalCommand):
         self.kappa = jnp.asarray(kappa, dtype=float)
         self.roll_moment = jnp.asarray(roll_moment, dtype=float)
 
-    def __call__(self, t, state, diag):
+    def __call__(self, t, state, cond, info):
         return jnp.stack(pitch_yaw_from_delta_kappa(self.delta, self.kappa)), self.roll_moment
 
 
@@ -171,7 +182,7 @@ class GimbalSchedule(AbstractGimbalCommand):
             check_finite(name, value)
         self.times, self.pitch, self.yaw = times, pitch, yaw
 
-    def __call__(self, t, state, diag):
+    def __call__(self, t, state, cond, info):
         command = jnp.stack(
             [interp1d(t, self.times, self.pitch), interp1d(t, self.times, self.yaw)]
         )

@@ -25,6 +25,8 @@ import numpy as np
 
 from launchjax._toml import ScenarioError, Table
 from launchjax.constants import DEG
+from launchjax.control import AttitudeController, Schedule
+from launchjax.guidance import AbstractGuidance, GravityTurn, PitchProgram
 from launchjax.launch_site import LaunchSite
 from launchjax.launch_vehicle import LaunchVehicle, Stage
 from launchjax.massprops import LinearMassProperties
@@ -114,8 +116,64 @@ def _command(t: Table):
     return out
 
 
-def parse_launch_vehicle(t: Table, parse_aero) -> LaunchVehicle:
-    """A `LaunchVehicle` from its [vehicle] table; `parse_aero(table)` reads an aero table."""
+def _schedule(t: Table, key: str, default: float, unit_scale: float = 1.0) -> Schedule:
+    """A gain given as a number, or as a table {knots = [...], values = [...], variable}."""
+    t.used.add(key)
+    raw = t.data.get(key, default)
+    if isinstance(raw, int | float) and not isinstance(raw, bool):
+        value = t.get(key, default, lo=0, strict_lo=True)
+        return Schedule.constant(value * unit_scale)
+    sub = t.table(key)
+    variable = sub.choice("variable", {"time", "qbar"}, "time")
+    knots = sub.vector("knots", (None,))
+    values = sub.vector("values", (len(knots),)) * unit_scale
+    sub.done()
+    try:
+        return Schedule(knots, values, variable)
+    except ValueError as err:
+        raise ScenarioError(f"{sub.path}: {err}") from err
+
+
+def _guidance(t: Table, plane_normal_i) -> AbstractGuidance:
+    kind = t.choice("type", {"gravity_turn", "pitch_program"}, "gravity_turn")
+    if kind == "gravity_turn":
+        out = GravityTurn(
+            plane_normal_i,
+            kick_time=t.get("kick_time_s", 10.0, lo=0),
+            kick_angle=t.get("kick_angle_deg", 3.0, lo=-45, hi=45) * DEG,
+            kick_duration=t.get("kick_duration_s", 10.0, lo=0, strict_lo=True),
+            blend_duration=t.get("blend_duration_s", 10.0, lo=0, strict_lo=True),
+        )
+    else:
+        times = t.vector("times_s", (None,))
+        out = PitchProgram(plane_normal_i, times, t.vector("elevation_deg", (len(times),)) * DEG)
+    t.done()
+    return out
+
+
+def _control(t: Table, plane_normal_i, omega_e: float):
+    """The gimbal command: open loop ([vehicle.gimbal_command]) or attitude control."""
+    kind = t.choice("type", {"attitude_pd"}, "attitude_pd")
+    guidance = _guidance(t.table("guidance"), plane_normal_i)
+    out = AttitudeController(
+        guidance,
+        omega_n=_schedule(t, "omega_n_rad_s", 2.0),
+        zeta=_schedule(t, "zeta", 0.7),
+        omega_n_roll=_schedule(t, "omega_n_roll_rad_s", 1.0),
+        zeta_roll=_schedule(t, "zeta_roll", 0.7),
+        omega_e=omega_e,
+    )
+    del kind
+    t.done()
+    return out
+
+
+def parse_launch_vehicle(t: Table, parse_aero, plane_normal_i=None, omega_e=0.0) -> LaunchVehicle:
+    """A `LaunchVehicle` from its [vehicle] table; `parse_aero(table)` reads an aero table.
+
+    `plane_normal_i` (the launch plane, from the launch site) and `omega_e` (the Earth rate)
+    are needed by a [vehicle.control] table.
+    """
     t.choice("type", {"launch_vehicle"})
     payload = t.get("payload_mass_kg", lo=0)
     stage_tables = t.tables("stages")
@@ -155,7 +213,17 @@ def parse_launch_vehicle(t: Table, parse_aero) -> LaunchVehicle:
             )
         )
         s.done()
-    vehicle = LaunchVehicle(stages, payload, _command(t.table("gimbal_command")))
+    if "control" in t.data and "gimbal_command" in t.data:
+        raise ScenarioError(
+            f"{t.path}: give [vehicle.control] or [vehicle.gimbal_command], not both"
+        )
+    if "control" in t.data:
+        if plane_normal_i is None:
+            raise ScenarioError(f"{t.path}.control needs a [launch_site]")
+        command = _control(t.table("control"), plane_normal_i, omega_e)
+    else:
+        command = _command(t.table("gimbal_command"))
+    vehicle = LaunchVehicle(stages, payload, command)
     t.done()
     return vehicle
 

@@ -38,7 +38,7 @@ from launchjax.launch_site import LaunchSite
 from launchjax.launch_vehicle import LaunchVehicle, Stage
 from launchjax.propulsion import Engine, ThrottleSchedule
 from launchjax.scenario import ScenarioError, load_scenario, parse_scenario
-from launchjax.tvc import ConstantGimbal
+from launchjax.tvc import ConstantGimbal, ZeroGimbal
 
 SCENARIOS = pathlib.Path(lj.__file__).parent / "data" / "scenarios"
 
@@ -412,6 +412,8 @@ def test_falcon9_vertical_rise_on_non_rotating_earth():
     stays exactly on the local vertical and the burn runs its full 162 s.
     """
     scenario = load_scenario(SCENARIOS / "falcon9_ft.toml")
+    vehicle = eqx.tree_at(lambda v: v.command, scenario.vehicle, ZeroGimbal())  # gimbal held at 0
+    scenario = dataclasses.replace(scenario, vehicle=vehicle)
     env = eqx.tree_at(lambda e: (e.omega, e.gravity), scenario.env, (0.0, lj.J2Gravity()))
     site = LaunchSite(0.0, 0.0, 0.0, np.pi / 2, 60.0)
     y0 = site.initial_state(env, scenario.vehicle)
@@ -624,6 +626,7 @@ def test_vehicle_file_errors_name_the_key(edit, match):
 
 def test_vehicle_file_gimbal_commands_and_misalignment():
     data = _falcon9_data()
+    del data["vehicle"]["control"]  # open loop instead of the attitude controller
     data["vehicle"]["gimbal_command"] = {"type": "constant", "delta_deg": 2.0, "kappa_deg": 30.0}
     _stage(data)["misalignment_deg"] = [0.1, -0.2]
     _stage(data)["engine_out_time_s"] = 50.0

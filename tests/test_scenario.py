@@ -154,7 +154,7 @@ def test_run_refuses_unknown_scenario():
 @pytest.mark.slow
 def test_run_command_writes_csv_netcdf_json(tmp_path, capsys):
     assert cli.main(["run", "nesc_01", "-o", str(tmp_path)]) == 0
-    assert "status     ok" in capsys.readouterr().out
+    assert "status        ok" in capsys.readouterr().out
     csv_path, nc_path, json_path = (tmp_path / f"nesc_01.{ext}" for ext in ("csv", "nc", "json"))
     table = np.genfromtxt(csv_path, delimiter=",", names=True)
     assert table.shape == (301,)

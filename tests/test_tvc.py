@@ -198,17 +198,17 @@ def test_actuator_rejects_bad_parameters():
 
 
 def test_gimbal_commands():
-    command, roll = ZeroGimbal()(0.0, None, None)
+    command, roll = ZeroGimbal()(0.0, None, None, None)
     np.testing.assert_array_equal(command, 0.0)
     assert float(roll) == 0.0
-    command, roll = ConstantGimbal(0.02, 0.7, roll_moment=150.0)(3.0, None, None)
+    command, roll = ConstantGimbal(0.02, 0.7, roll_moment=150.0)(3.0, None, None, None)
     np.testing.assert_allclose(command, pitch_yaw_from_delta_kappa(0.02, 0.7), rtol=1e-15)
     np.testing.assert_allclose(np.tan(command), np.tan(0.02) * np.array([np.sin(0.7), np.cos(0.7)]))
     assert float(roll) == 150.0
     schedule = GimbalSchedule([0.0, 10.0, 20.0], [0.0, 0.02, 0.0], [0.01, 0.01, -0.01])
-    np.testing.assert_allclose(schedule(5.0, None, None)[0], [0.01, 0.01], rtol=1e-15)
-    np.testing.assert_allclose(schedule(15.0, None, None)[0], [0.01, 0.0], atol=1e-17)
-    np.testing.assert_allclose(schedule(99.0, None, None)[0], [0.0, -0.01], rtol=0)
+    np.testing.assert_allclose(schedule(5.0, None, None, None)[0], [0.01, 0.01], rtol=1e-15)
+    np.testing.assert_allclose(schedule(15.0, None, None, None)[0], [0.01, 0.0], atol=1e-17)
+    np.testing.assert_allclose(schedule(99.0, None, None, None)[0], [0.0, -0.01], rtol=0)
     np.testing.assert_array_equal(schedule.jump_times(), [0.0, 10.0, 20.0])
     assert ZeroGimbal().jump_times().shape == (0,)
     with pytest.raises(ValueError, match="increasing"):
