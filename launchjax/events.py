@@ -22,6 +22,7 @@ __all__ = [
     "Apogee",
     "AltitudeCrossing",
     "ConditionEvent",
+    "OrbitInsertion",
     "EventRecord",
 ]
 
@@ -96,6 +97,30 @@ class ConditionEvent(AbstractEvent):
 
     def condition(self, t, y, diag):
         return jnp.asarray(self.fn(t, y, diag), dtype=float)
+
+
+class OrbitInsertion(AbstractEvent):
+    """Engine cut-off when the orbit's specific energy reaches that of a target orbit.
+
+    The condition (E_target - E) / |E_target|, E = |v_i|^2 / 2 - mu / |r_i| the inertial
+    two-body specific energy, falls through zero when the semi-major axis reaches
+    `semi_major_axis` [m]: terminal (the burn is cut there, as a guidance cut-off would).
+    """
+
+    semi_major_axis: float
+    mu: float
+    name: str = eqx.field(static=True)
+    terminal: bool = eqx.field(static=True)
+    direction: bool | None = eqx.field(static=True)
+
+    def __init__(self, semi_major_axis, mu, name="orbit_insertion"):
+        self.semi_major_axis, self.mu = semi_major_axis, mu
+        self.name, self.terminal, self.direction = name, True, False
+
+    def condition(self, t, y, diag):
+        target = -self.mu / (2.0 * self.semi_major_axis)
+        energy = 0.5 * jnp.sum(y.v_i**2) - self.mu / jnp.linalg.norm(y.r_i)
+        return (target - energy) / jnp.abs(target)
 
 
 class EventRecord(eqx.Module):

@@ -17,6 +17,7 @@ Laws (all values are PyTree leaves, so they can be tuned by gradient):
                       launch plane) over time, linear between knots.
     `LinearTangent`   upper-stage steering tan(theta) = tan(theta_0) + rate (t - t_0): the
                       elevation theta of d above the local horizontal in the launch plane.
+    `SequencedGuidance`  one law, then another after a switch time (smoothly blended).
 
 Times where a law has kinks are returned by `jump_times()` and declared to the solver.
 """
@@ -42,6 +43,7 @@ __all__ = [
     "GravityTurn",
     "PitchProgram",
     "LinearTangent",
+    "SequencedGuidance",
     "commanded_dcm",
     "local_axes_i",
 ]
@@ -184,3 +186,34 @@ class LinearTangent(AbstractGuidance):
 
     def direction(self, t, state, cond):
         return self._in_plane(cond, jnp.arctan(self.tan_theta0 + self.rate * (t - self.t0)))
+
+
+class SequencedGuidance(AbstractGuidance):
+    """`first` until `switch_time`, then a smooth blend over `blend_duration` to `second`
+    (e.g. a gravity turn for the first stage, linear-tangent steering for the upper stage)."""
+
+    first: AbstractGuidance
+    second: AbstractGuidance
+    switch_time: Float[Array, ""]
+    blend_duration: Float[Array, ""]
+
+    def __init__(self, first, second, switch_time, blend_duration=5.0):
+        check_finite("switch_time", switch_time)
+        check_positive("blend_duration", blend_duration)
+        self.first, self.second = first, second
+        self.switch_time = jnp.asarray(switch_time, dtype=float)
+        self.blend_duration = jnp.asarray(blend_duration, dtype=float)
+
+    @property
+    def plane_normal_i(self):
+        return self.first.plane_normal_i
+
+    def direction(self, t, state, cond):
+        w = _smoothstep((t - self.switch_time) / self.blend_duration)
+        a = self.first.direction(t, state, cond)
+        b = self.second.direction(t, state, cond)
+        return safe_normalize((1.0 - w) * a + w * b)
+
+    def jump_times(self):
+        own = jnp.stack([self.switch_time, self.switch_time + self.blend_duration])
+        return jnp.concatenate([self.first.jump_times(), self.second.jump_times(), own])

@@ -7,7 +7,8 @@ this edge only and converted once. Unknown keys, wrong types and out-of-range va
 Layout (every table but [vehicle] and [initial] optional)::
 
     [simulation]  t_final_s, t_start_s = 0, output_step_s = 0.1, solver = "tsit5",
-                  tolerance_scale = 1, max_steps = 16384, events = ["ground_impact"]
+                  tolerance_scale = 1, max_steps = 16384, events = ["ground_impact"],
+                  target_orbit_altitude_m (optional: cut-off at that circular orbit's energy)
     [earth]       shape = "wgs84" | "sphere" | "flat", radius_m, rotation_rate_rad_s
     [gravity]     model = "zonal" | "j2" | "point_mass" | "uniform", mu_m3_s2, radius_m,
                   j (list, zonal), j2, g_m_s2 (uniform)
@@ -42,7 +43,7 @@ from launchjax._toml import Table as _Table
 from launchjax.constants import DEG, NESC_J2, NESC_MU, NESC_OMEGA, WGS84_A, WGS84_MU, WGS84_OMEGA
 from launchjax.dynamics import FlightState
 from launchjax.environment import EllipsoidEarth, Environment, FlatEarth
-from launchjax.events import Apogee, GroundImpact
+from launchjax.events import Apogee, GroundImpact, OrbitInsertion
 from launchjax.initial import initial_state
 from launchjax.simulate import SOLVERS, Tolerance, simulate
 from launchjax.trajectory import Trajectory
@@ -284,6 +285,7 @@ def parse_scenario(data: dict, name: str = "scenario") -> Scenario:
     known = {"ground_impact": GroundImpact, "apogee": Apogee}
     if not isinstance(event_names, list) or any(e not in known for e in event_names):
         raise ScenarioError(f"simulation.events = {event_names!r}: allowed items {sorted(known)}")
+    insertion = sim.get("target_orbit_altitude_m", None, lo=0)
     sim.done()
     preset, shape, rate = _earth(top.table("earth"))
     env = Environment(
@@ -295,6 +297,9 @@ def parse_scenario(data: dict, name: str = "scenario") -> Scenario:
     )
     vehicle_table = top.table("vehicle")
     events = tuple(known[e]() for e in event_names)
+    if insertion is not None:
+        # Cut-off at the energy of a circular orbit at this altitude above the equator.
+        events += (OrbitInsertion(WGS84_A + insertion, float(env.gravity.mu)),)
     if vehicle_table.data.get("type") == "launch_vehicle":
         site = parse_launch_site(top.table("launch_site"))
         normal = site.plane_normal_i(env, t0)

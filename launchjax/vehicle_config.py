@@ -26,7 +26,13 @@ import numpy as np
 from launchjax._toml import ScenarioError, Table
 from launchjax.constants import DEG
 from launchjax.control import AttitudeController, Schedule
-from launchjax.guidance import AbstractGuidance, GravityTurn, PitchProgram
+from launchjax.guidance import (
+    AbstractGuidance,
+    GravityTurn,
+    LinearTangent,
+    PitchProgram,
+    SequencedGuidance,
+)
 from launchjax.launch_site import LaunchSite
 from launchjax.launch_vehicle import LaunchVehicle, Stage
 from launchjax.massprops import LinearMassProperties
@@ -135,7 +141,7 @@ def _schedule(t: Table, key: str, default: float, unit_scale: float = 1.0) -> Sc
 
 
 def _guidance(t: Table, plane_normal_i) -> AbstractGuidance:
-    kind = t.choice("type", {"gravity_turn", "pitch_program"}, "gravity_turn")
+    kind = t.choice("type", {"gravity_turn", "pitch_program", "linear_tangent"}, "gravity_turn")
     if kind == "gravity_turn":
         out = GravityTurn(
             plane_normal_i,
@@ -144,9 +150,16 @@ def _guidance(t: Table, plane_normal_i) -> AbstractGuidance:
             kick_duration=t.get("kick_duration_s", 10.0, lo=0, strict_lo=True),
             blend_duration=t.get("blend_duration_s", 10.0, lo=0, strict_lo=True),
         )
-    else:
+    elif kind == "pitch_program":
         times = t.vector("times_s", (None,))
         out = PitchProgram(plane_normal_i, times, t.vector("elevation_deg", (len(times),)) * DEG)
+    else:
+        out = LinearTangent(
+            plane_normal_i,
+            t0=t.get("t0_s", 0.0),
+            tan_theta0=t.get("tan_theta0"),
+            rate=t.get("rate_per_s"),
+        )
     t.done()
     return out
 
@@ -155,6 +168,13 @@ def _control(t: Table, plane_normal_i, omega_e: float):
     """The gimbal command: open loop ([vehicle.gimbal_command]) or attitude control."""
     kind = t.choice("type", {"attitude_pd"}, "attitude_pd")
     guidance = _guidance(t.table("guidance"), plane_normal_i)
+    if "upper_stage_guidance" in t.data:
+        guidance = SequencedGuidance(
+            guidance,
+            _guidance(t.table("upper_stage_guidance"), plane_normal_i),
+            switch_time=t.get("switch_time_s", lo=0),
+            blend_duration=t.get("switch_blend_s", 5.0, lo=0, strict_lo=True),
+        )
     out = AttitudeController(
         guidance,
         omega_n=_schedule(t, "omega_n_rad_s", 2.0),
