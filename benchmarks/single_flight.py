@@ -37,7 +37,7 @@ def measure(name: str, repeats: int) -> dict:
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
-        "scenarios", nargs="*", default=["nesc_01", "nesc_03", "nesc_06", "nesc_09"]
+        "scenarios", nargs="*", default=["nesc_01", "nesc_03", "nesc_06", "falcon9_ft"]
     )
     parser.add_argument("--repeats", type=int, default=20)
     args = parser.parse_args(argv)
