@@ -33,6 +33,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from launchjax.numerics import (
     check_finite,
+    check_knots,
     check_nonnegative,
     check_positive,
     check_shape,
@@ -307,12 +308,7 @@ class CompositeAerodynamics(AbstractAerodynamics):
 
 def _knots(name, knots):
     knots = jnp.asarray(knots, dtype=float)
-    check_shape(name, knots, (None,))
-    check_finite(name, knots)
-    if knots.ndim != 1 or knots.shape[0] < 2:
-        raise ValueError(f"{name} must be a 1-D array of at least 2 knots, got shape {knots.shape}")
-    if not bool(jnp.all(jnp.diff(knots) > 0)):
-        raise ValueError(f"{name} must be strictly increasing, got {knots}")
+    check_knots(name, knots)
     return knots
 
 

@@ -24,7 +24,14 @@ from jaxtyping import Array, Float
 
 from launchjax import quaternion as quat
 from launchjax.guidance import AbstractGuidance
-from launchjax.numerics import check_option, check_positive, interp1d, safe_norm, smooth_clip
+from launchjax.numerics import (
+    check_knots,
+    check_option,
+    check_positive,
+    interp1d,
+    safe_norm,
+    smooth_clip,
+)
 from launchjax.tvc import AbstractGimbalCommand
 
 __all__ = ["Schedule", "AttitudeController"]
@@ -41,10 +48,7 @@ class Schedule(eqx.Module):
         check_option("variable", variable, {"time", "qbar"})
         knots = jnp.asarray(knots, dtype=float)
         values = jnp.asarray(values, dtype=float)
-        if knots.ndim != 1 or knots.shape != values.shape or knots.shape[0] < 2:
-            raise ValueError("knots and values must be 1-D arrays of equal length >= 2")
-        if not bool(jnp.all(jnp.diff(knots) > 0)):
-            raise ValueError(f"knots must be strictly increasing, got {knots}")
+        check_knots("knots", knots, values)
         check_positive("values", values)
         self.knots, self.values, self.variable = knots, values, variable
 

@@ -32,6 +32,7 @@ from jaxtyping import Array, Float
 
 from launchjax.numerics import (
     check_finite,
+    check_knots,
     check_nonnegative,
     check_positive,
     interp1d,
@@ -153,11 +154,7 @@ class PitchProgram(AbstractGuidance):
     def __init__(self, plane_normal_i, times, elevation):
         times = jnp.asarray(times, dtype=float)
         elevation = jnp.asarray(elevation, dtype=float)
-        if times.ndim != 1 or times.shape != elevation.shape or times.shape[0] < 2:
-            raise ValueError("times and elevation must be 1-D arrays of equal length >= 2")
-        if not bool(jnp.all(jnp.diff(times) > 0)):
-            raise ValueError(f"times must be strictly increasing, got {times}")
-        check_finite("elevation", elevation)
+        check_knots("times", times, elevation, "elevation")
         self.plane_normal_i = jnp.asarray(plane_normal_i, dtype=float)
         self.times, self.elevation = times, elevation
 

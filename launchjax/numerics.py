@@ -32,6 +32,7 @@ __all__ = [
     "check_nonnegative",
     "check_shape",
     "check_in_range",
+    "check_knots",
     "check_option",
 ]
 
@@ -197,6 +198,24 @@ def check_shape(name: str, x, shape: tuple) -> None:
     if not ok:
         want = "(..., " + ", ".join("n" if d is None else str(d) for d in shape) + ")"
         raise ValueError(f"{name} must have shape {want}, got shape {s}")
+
+
+def check_knots(name: str, knots, values=None, values_name: str = "values") -> None:
+    """Raise ValueError unless `knots` is a strictly increasing 1-D array of >= 2 finite
+    entries and, when given, `values` has one entry per knot along its first axis."""
+    k = np.asarray(knots) if is_concrete(knots) else None
+    if np.ndim(knots) != 1 or np.shape(knots)[0] < 2:
+        raise ValueError(f"{name} must be a 1-D array of length >= 2, got shape {np.shape(knots)}")
+    check_finite(name, knots)
+    if k is not None and not np.all(np.diff(k) > 0):
+        raise ValueError(f"{name} must be strictly increasing, got {k.tolist()}")
+    if values is not None:
+        if np.ndim(values) < 1 or np.shape(values)[0] != np.shape(knots)[0]:
+            raise ValueError(
+                f"{values_name} must have equal length to {name} ({np.shape(knots)[0]}), "
+                f"got shape {np.shape(values)}"
+            )
+        check_finite(values_name, values)
 
 
 def check_option(name: str, value, allowed) -> None:

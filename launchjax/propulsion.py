@@ -20,7 +20,13 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from launchjax.constants import G0, US76_P0
-from launchjax.numerics import check_finite, check_nonnegative, check_positive, interp1d
+from launchjax.numerics import (
+    check_in_range,
+    check_knots,
+    check_nonnegative,
+    check_positive,
+    interp1d,
+)
 
 __all__ = ["Engine", "ThrottleSchedule"]
 
@@ -142,16 +148,8 @@ class ThrottleSchedule(eqx.Module):
     def __init__(self, times: ArrayLike = (0.0, 1.0), values: ArrayLike = (1.0, 1.0)):
         times = np.asarray(times, dtype=float)
         values = np.asarray(values, dtype=float)
-        if times.ndim != 1 or times.shape != values.shape or times.size < 2:
-            raise ValueError(
-                f"times and values must be 1-D of equal length >= 2, got {times.shape}, "
-                f"{values.shape}"
-            )
-        check_finite("times", times)
-        if not np.all(np.diff(times) > 0):
-            raise ValueError(f"times must be strictly increasing, got {times}")
-        if not np.all((values >= 0) & (values <= 1)):
-            raise ValueError(f"values must lie in [0, 1], got {values}")
+        check_knots("times", times, values)
+        check_in_range("values", values, 0, 1)
         self.times = jnp.asarray(times)
         self.values = jnp.asarray(values)
 

@@ -32,6 +32,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from launchjax.numerics import (
     check_finite,
+    check_knots,
     check_positive,
     interp1d,
     safe_atan2,
@@ -173,13 +174,9 @@ class GimbalSchedule(AbstractGimbalCommand):
 
     def __init__(self, times, pitch, yaw):
         times = jnp.asarray(times, dtype=float)
-        if times.ndim != 1 or times.shape[0] < 2 or not bool(jnp.all(jnp.diff(times) > 0)):
-            raise ValueError(f"times must be a strictly increasing 1-D array, got {times}")
         pitch, yaw = jnp.asarray(pitch, dtype=float), jnp.asarray(yaw, dtype=float)
         for name, value in (("pitch", pitch), ("yaw", yaw)):
-            if value.shape != times.shape:
-                raise ValueError(f"{name} must have the shape of times {times.shape}")
-            check_finite(name, value)
+            check_knots("times", times, value, name)
         self.times, self.pitch, self.yaw = times, pitch, yaw
 
     def __call__(self, t, state, cond, info):
