@@ -20,12 +20,20 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from launchjax.numerics import check_finite, check_positive, check_shape, is_concrete
+from launchjax.numerics import (
+    check_finite,
+    check_knots,
+    check_positive,
+    check_shape,
+    interp1d,
+    is_concrete,
+)
 
 __all__ = [
     "AbstractMassProperties",
     "RigidMassProperties",
     "LinearMassProperties",
+    "TabulatedMassProperties",
     "inertia_matrix",
 ]
 
@@ -130,3 +138,45 @@ class LinearMassProperties(AbstractMassProperties):
 
     def inertia(self, m):
         return self.inertia_empty + self._fraction(m) * (self.inertia_full - self.inertia_empty)
+
+
+class TabulatedMassProperties(AbstractMassProperties):
+    """CG and inertia tabulated against mass, linear between the rows (clamped outside).
+
+    J_dot = (dJ/dm) m_dot is the slope of the row interval the mass is in (exact for the
+    piecewise-linear law; a step in slope at each interior row).
+
+    Args:
+        masses: (n,) strictly increasing masses [kg].
+        cg: (n, 3) CG positions [m], body reference coordinates.
+        inertia: (n, 3) principal moments or (n, 3, 3) tensors about the CG [kg m^2].
+    """
+
+    masses: Float[Array, " n"]
+    cg_table: Float[Array, "n 3"]
+    inertia_table: Float[Array, "n 3 3"]
+
+    def __init__(self, masses, cg, inertia):
+        masses = jnp.asarray(masses, dtype=float)
+        check_knots("masses", masses)
+        check_positive("masses", masses)
+        cg = jnp.asarray(cg, dtype=float)
+        check_shape("cg", cg, (masses.shape[0], 3))
+        check_finite("cg", cg)
+        inertia = jnp.asarray(inertia, dtype=float)
+        if inertia.shape != (masses.shape[0], 3) and inertia.shape != (masses.shape[0], 3, 3):
+            raise ValueError(
+                f"inertia must have shape ({masses.shape[0]}, 3) or ({masses.shape[0]}, 3, 3), "
+                f"got {inertia.shape}"
+            )
+        self.masses = masses
+        self.cg_table = cg
+        self.inertia_table = jnp.stack(
+            [inertia_matrix(row, f"inertia[{k}]") for k, row in enumerate(inertia)]
+        )
+
+    def cg(self, m):
+        return interp1d(m, self.masses, self.cg_table)
+
+    def inertia(self, m):
+        return interp1d(m, self.masses, self.inertia_table)

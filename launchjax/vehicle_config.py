@@ -35,7 +35,7 @@ from launchjax.guidance import (
 )
 from launchjax.launch_site import LaunchSite
 from launchjax.launch_vehicle import LaunchVehicle, Stage
-from launchjax.massprops import LinearMassProperties
+from launchjax.massprops import LinearMassProperties, TabulatedMassProperties
 from launchjax.propulsion import Engine, ThrottleSchedule
 from launchjax.tvc import ConstantGimbal, GimbalActuator, GimbalSchedule, ZeroGimbal
 
@@ -67,7 +67,26 @@ def _inertia(t: Table, key: str):
     return t.vector(key, (3, 3) if ndim == 2 else (3,))
 
 
-def _mass(t: Table, m_empty: float, m_full: float) -> LinearMassProperties:
+def _mass(t: Table, m_empty: float, m_full: float):
+    if "masses_kg" in t.data:  # tabulated against mass
+        masses = t.vector("masses_kg", (None,))
+        n = len(masses)
+        try:
+            ndim = np.ndim(np.asarray(t.data.get("inertia_kg_m2", []), dtype=float))
+        except (TypeError, ValueError):
+            ndim = 2  # not numbers: t.vector names the key and the value
+        inertia = t.vector("inertia_kg_m2", (n, 3, 3) if ndim == 3 else (n, 3))
+        cg = t.vector("cg_m", (n, 3))
+        t.done()
+        if masses[0] > m_empty or masses[-1] < m_full:
+            raise ScenarioError(
+                f"{t.path}.masses_kg must cover the stage's burn, [{m_empty}, {m_full}] kg, got "
+                f"[{masses[0]}, {masses[-1]}]"
+            )
+        try:
+            return TabulatedMassProperties(masses, cg, inertia)
+        except ValueError as err:
+            raise ScenarioError(f"{t.path}: {err}") from err
     cg_empty, cg_full = t.vector("cg_empty_m", (3,)), t.vector("cg_full_m", (3,))
     j_empty, j_full = _inertia(t, "inertia_empty_kg_m2"), _inertia(t, "inertia_full_kg_m2")
     try:

@@ -647,3 +647,19 @@ def test_burnout_recorded_when_stage_separates_at_once():
     np.testing.assert_allclose(traj.events["separation_1"].t, 20.0, rtol=0, atol=1e-9)
     assert bool(traj.events["burnout_1"].occurred)
     np.testing.assert_allclose(traj.events["burnout_1"].t, 20.0, rtol=0, atol=1e-9)
+
+
+def test_vehicle_file_tabulated_mass_properties():
+    data = _falcon9_data()
+    m_full, m_empty = 570_000.0, 570_000.0 - 408_240.0
+    _stage(data)["mass"] = {
+        "masses_kg": [m_empty, 300_000.0, m_full],
+        "cg_m": [[40.0, 0, 0], [33.0, 0, 0], [28.0, 0, 0]],
+        "inertia_kg_m2": [[3.4e4, 6.0e6, 6.0e6], [7.0e4, 1.2e7, 1.2e7], [1.2e5, 2.1e7, 2.1e7]],
+    }
+    props = parse_scenario(copy.deepcopy(data)).vehicle.stages[0].massprops
+    np.testing.assert_allclose(props.cg(300_000.0), [33.0, 0, 0])
+    np.testing.assert_allclose(np.diag(props.inertia(m_full)), [1.2e5, 2.1e7, 2.1e7])
+    _stage(data)["mass"]["masses_kg"] = [200_000.0, 300_000.0, m_full]  # misses burnout mass
+    with pytest.raises(ScenarioError, match=r"mass\.masses_kg must cover"):
+        parse_scenario(copy.deepcopy(data))

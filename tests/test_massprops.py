@@ -156,3 +156,33 @@ def test_full_inertia_tensor_must_be_symmetric_positive_definite():
         inertia_matrix([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0]])
     tensor = [[2.0, 0.1, 0.0], [0.1, 3.0, 0.0], [0.0, 0.0, 4.0]]
     assert inertia_matrix(tensor).shape == (3, 3)
+
+
+def test_tabulated_mass_properties_interpolate_and_give_exact_inertia_rate():
+    import numpy as np
+
+    from launchjax.massprops import TabulatedMassProperties
+
+    masses = [100.0, 200.0, 400.0]
+    cg = [[1.0, 0, 0], [2.0, 0, 0], [2.5, 0, 0]]
+    inertia = [[10.0, 20.0, 20.0], [15.0, 40.0, 40.0], [20.0, 90.0, 90.0]]
+    props = TabulatedMassProperties(masses, cg, inertia)
+    np.testing.assert_allclose(props.cg(150.0), [1.5, 0, 0], rtol=1e-15)
+    np.testing.assert_allclose(np.diag(props.inertia(300.0)), [17.5, 65.0, 65.0], rtol=1e-15)
+    np.testing.assert_allclose(props.cg(50.0), [1.0, 0, 0])  # clamped below the table
+    # J_dot is the slope of the interval times m_dot: (90 - 40)/(400 - 200) * (-3).
+    rate = props.inertia_rate(300.0, -3.0)
+    np.testing.assert_allclose(np.diag(rate), [-5.0 / 200 * 3, -0.75, -0.75], rtol=1e-14)
+
+
+def test_tabulated_mass_properties_reject_bad_tables():
+    import pytest
+
+    from launchjax.massprops import TabulatedMassProperties
+
+    with pytest.raises(ValueError, match="masses must be strictly increasing"):
+        TabulatedMassProperties([2.0, 1.0], [[0, 0, 0]] * 2, [[1.0, 1.0, 1.0]] * 2)
+    with pytest.raises(ValueError, match="cg must have shape"):
+        TabulatedMassProperties([1.0, 2.0], [[0, 0, 0]], [[1.0, 1.0, 1.0]] * 2)
+    with pytest.raises(ValueError, match=r"inertia\[1\] must be > 0"):
+        TabulatedMassProperties([1.0, 2.0], [[0, 0, 0]] * 2, [[1.0, 1.0, 1.0], [1.0, -1.0, 1.0]])
