@@ -10,8 +10,9 @@ The commanded moment is inertia-scaled, so the gains read as a natural frequency
 with omega_n [rad/s] and zeta [-] scheduled over time or dynamic pressure (linear tables;
 separate pitch/yaw and roll channels). Pitch and yaw are allocated to the gimbal through the
 TVC geometry (`tvc`): with lever r = r_gimbal - r_cg = (-l, 0, 0) and thrust T,
-M = (0, l T u_z, -l T u_y), so u_z = M_y / (l T), u_y = -M_z / (l T), limited smoothly to
-sin(delta_max); the roll channel commands the roll moment directly (seed 001's spin moment).
+M = (0, l T u_z, -l T u_y), so u_z = M_y / (l T), u_y = -M_z / (l T), exactly while
+|(u_y, u_z)| <= sin(delta_max) (the authority), limited smoothly beyond; the roll channel
+commands the roll moment directly (seed 001's spin moment).
 
 Structure (which variable schedules the gains) is static; all numbers are PyTree leaves.
 """
@@ -25,6 +26,7 @@ from jaxtyping import Array, Float
 from launchjax import quaternion as quat
 from launchjax.guidance import AbstractGuidance
 from launchjax.numerics import (
+    check_finite,
     check_knots,
     check_option,
     check_positive,
@@ -90,6 +92,17 @@ class AttitudeController(AbstractGimbalCommand):
         zeta_roll=None,
         omega_e=7.292115e-5,
     ):
+        if not isinstance(guidance, AbstractGuidance):
+            raise ValueError(f"guidance must be an AbstractGuidance, got {guidance!r}")
+        for name, value in (
+            ("omega_n", omega_n),
+            ("zeta", zeta),
+            ("omega_n_roll", omega_n_roll),
+            ("zeta_roll", zeta_roll),
+        ):
+            if value is not None and not isinstance(value, Schedule):
+                raise ValueError(f"{name} must be a Schedule (or None), got {value!r}")
+        check_finite("omega_e", omega_e)
         self.guidance = guidance
         self.omega_n = Schedule.constant(2.0) if omega_n is None else omega_n
         self.zeta = Schedule.constant(0.7) if zeta is None else zeta
@@ -119,9 +132,13 @@ class AttitudeController(AbstractGimbalCommand):
         authority = jnp.maximum(info.thrust, 1.0) * arm
         lateral = jnp.stack([-m[2], m[1]]) / authority  # (u_y, u_z) wanted
         size = safe_norm(lateral)
-        limit = jnp.sin(jnp.minimum(2.0 * info.delta_max, 1.4))  # the actuator limits to delta_max
+        # Exact within the authority |u_lateral| <= sin(delta_max); beyond it limited
+        # smoothly to sin(2 delta_max) (the actuator limits the cone to delta_max).
+        knee = jnp.sin(jnp.minimum(info.delta_max, 0.7))
+        limit = jnp.sin(jnp.minimum(2.0 * info.delta_max, 1.4))
+        over = knee + smooth_clip(jnp.maximum(size - knee, 0.0), limit - knee)
         safe = jnp.where(size > 0, size, 1.0)
-        lateral = lateral * jnp.where(size > 0, smooth_clip(size, limit) / safe, 1.0)
+        lateral = lateral * jnp.where(size > knee, over / safe, 1.0)
         u_x = jnp.sqrt(1.0 - jnp.sum(lateral**2))
         gimbal = jnp.stack([jnp.arctan2(lateral[1], u_x), jnp.arctan2(lateral[0], u_x)])
         # Without thrust the gimbal has no authority: centre it.

@@ -155,6 +155,7 @@ class PitchProgram(AbstractGuidance):
         times = jnp.asarray(times, dtype=float)
         elevation = jnp.asarray(elevation, dtype=float)
         check_knots("times", times, elevation, "elevation")
+        check_finite("plane_normal_i", plane_normal_i)
         self.plane_normal_i = jnp.asarray(plane_normal_i, dtype=float)
         self.times, self.elevation = times, elevation
 
@@ -174,7 +175,12 @@ class LinearTangent(AbstractGuidance):
     rate: Float[Array, ""]
 
     def __init__(self, plane_normal_i, t0, tan_theta0, rate):
-        for name, value in (("t0", t0), ("tan_theta0", tan_theta0), ("rate", rate)):
+        for name, value in (
+            ("plane_normal_i", plane_normal_i),
+            ("t0", t0),
+            ("tan_theta0", tan_theta0),
+            ("rate", rate),
+        ):
             check_finite(name, value)
         self.plane_normal_i = jnp.asarray(plane_normal_i, dtype=float)
         self.t0 = jnp.asarray(t0, dtype=float)
