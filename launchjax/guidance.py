@@ -93,11 +93,6 @@ class AbstractGuidance(eqx.Module):
         return jnp.cos(elevation) * ahead + jnp.sin(elevation) * up
 
 
-def plane_normal(up_i, azimuth_dir_i):
-    """Unit launch-plane normal p = up x h."""
-    return safe_normalize(jnp.cross(up_i, azimuth_dir_i))
-
-
 class GravityTurn(AbstractGuidance):
     """Vertical rise, pitch-over, blend, then zero-alpha gravity turn (see the module).
 
