@@ -136,6 +136,44 @@ def evaluate(
     return dy, diag
 
 
+class DiagnosticsView:
+    """The `Diagnostics` at (t, y), each level computed on first use: what events see.
+
+    An event condition usually needs a small part of the diagnostics (the altitude, the
+    mass, the pressure). Reading `altitude`/`latitude`/`longitude`/`r_e` computes only the
+    geodetic position; any other `Conditions` field the environment (`conditions`); only
+    the vehicle's fields (`loads`, `cg_b`, `inertia_b`, `phase`, `held`) the full
+    `evaluate`. What is never read is never traced, which keeps compile time (the root
+    finder differentiates every condition) and run time down.
+    """
+
+    _GEODETIC = ("r_e", "latitude", "longitude", "altitude")
+
+    def __init__(self, t, y: FlightState, vehicle, env: Environment, phase):
+        self._args = (t, y, vehicle, env, phase)
+
+    def __getattr__(self, name):
+        if name.startswith("_"):
+            raise AttributeError(name)
+        t, y, vehicle, env, phase = self._args
+        if name in self._GEODETIC:
+            r_e = env.dcm_ei(t) @ y.r_i
+            lat, lon, h = env.shape.geodetic(r_e)
+            values = dict(r_e=r_e, latitude=lat, longitude=lon, altitude=h)
+        elif name in Conditions.__dataclass_fields__:
+            cond = conditions(t, y, env)
+            values = {f: getattr(cond, f) for f in Conditions.__dataclass_fields__}
+        elif name in Diagnostics.__dataclass_fields__:
+            diag = evaluate(t, y, vehicle, env, phase)[1]
+            values = {f: getattr(diag, f) for f in Diagnostics.__dataclass_fields__}
+        else:
+            raise AttributeError(f"Diagnostics has no field {name!r}")
+        for key, value in values.items():
+            if key not in self.__dict__:
+                self.__dict__[key] = value
+        return self.__dict__[name]
+
+
 def vector_field(t, y: FlightState, args) -> FlightState:
     """diffrax vector field: args = (vehicle, env, phase, ...)."""
     vehicle, env, phase = args[0], args[1], args[2]

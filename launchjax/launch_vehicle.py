@@ -197,17 +197,24 @@ class LaunchVehicle(AbstractVehicle):
         return on_pad | (phase % 2 == 1)
 
     def initial_phase(self, t, state, diag):
-        return jnp.where(self._liftoff_margin(diag, state.m) > 0, 1, 0)
+        return jnp.where(self._liftoff_margin(t, state, diag) > 0, 1, 0)
 
-    def _liftoff_margin(self, diag, m):
-        """Thrust along local up minus the pad's hold-down need [N] at mass m [kg].
+    def _liftoff_margin(self, t, state, diag):
+        """Thrust along local up minus the pad's hold-down need [N] on the pad (phase 0).
 
         Held to the rotating Earth the vehicle needs the specific force
         omega x (omega x r) - g; the pad lets go when thrust exceeds its upward part
-        (weight less the centrifugal relief).
+        (weight less the centrifugal relief). The thrust is the first stage's, as `loads`
+        gives it in phase 0, computed from the environment alone (no aerodynamics or
+        control law: events stay cheap).
         """
+        m = state.m
+        stage = self.stages[0]
+        thrust, _ = stage.thrust_magnitude(t, diag.atmosphere.pressure, self._burning(0, m))
+        gimbal = state.extra + stage.misalignment
+        thrust_b = thrust * thrust_direction_from_pitch_yaw(gimbal[0], gimbal[1])
         up_i = -(diag.dcm_ei.T @ diag.dcm_ne.T)[:, 2]
-        thrust_up = (diag.dcm_ib @ diag.loads.thrust_b) @ up_i
+        thrust_up = (diag.dcm_ib @ thrust_b) @ up_i
         r_i = diag.dcm_ei.T @ diag.r_e
         centripetal = jnp.cross(diag.omega_i, jnp.cross(diag.omega_i, r_i))
         return thrust_up - m * ((centripetal - diag.gravity_i) @ up_i)
@@ -219,7 +226,7 @@ class LaunchVehicle(AbstractVehicle):
         last = k == len(self.stages) - 1
         return jnp.where(
             phase == 0,
-            -self._liftoff_margin(diag, state.m),
+            -self._liftoff_margin(t, state, diag),
             jnp.where(
                 phase % 2 == 1,
                 state.m - burnout,

@@ -24,7 +24,7 @@ import numpy as np
 import optimistix as optx
 
 from launchjax.constants import WGS84_A
-from launchjax.dynamics import FlightState, evaluate, vector_field
+from launchjax.dynamics import DiagnosticsView, FlightState, evaluate, vector_field
 from launchjax.environment import Environment
 from launchjax.events import AbstractEvent, EventRecord, GroundImpact
 from launchjax.numerics import check_finite, check_option, is_concrete, require_x64
@@ -331,7 +331,7 @@ def _diffrax_event(events, phased: bool):
 
     def diag_at(t, y, args):
         vehicle, env, phase = args[0], args[1], args[2]
-        return evaluate(t, y, vehicle, env, phase)[1]
+        return DiagnosticsView(t, y, vehicle, env, phase)
 
     def phase_end(t, y, args, **kwargs):
         vehicle, phase, t_phase = args[0], args[2], args[3]
