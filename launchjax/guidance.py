@@ -11,8 +11,9 @@ Laws (all values are PyTree leaves, so they can be tuned by gradient):
 
     `GravityTurn`     vertical rise along the local up; from t_kick, a pitch-over of
                       `kick_angle` towards the azimuth over `kick_duration` (linear in angle);
-                      then a smooth blend over `blend_duration` to the air-relative velocity
-                      direction (zero angle of attack), which it tracks to the end.
+                      then a smooth blend over `blend_duration` to the velocity direction,
+                      which it tracks to the end: Earth-relative by default (winds give
+                      incidence, not steering), or air-relative (zero angle of attack).
     `PitchProgram`    tabulated pitch (elevation of d above the local horizontal, in the
                       launch plane) over time, linear between knots.
     `LinearTangent`   upper-stage steering tan(theta) = tan(theta_0) + rate (t - t_0): the
@@ -100,6 +101,17 @@ class GravityTurn(AbstractGuidance):
         plane_normal_i: launch-plane normal, ECI (`LaunchSite.plane_normal_i`).
         kick_time: start of the pitch-over [s]; kick_angle: its size [rad];
         kick_duration: its length [s]; blend_duration: blend to the velocity direction [s].
+        reference: the velocity the turn follows after the blend: "earth" (relative to the
+            rotating Earth: winds do not steer the trajectory, they give incidence that the
+            attitude controller holds against) or "air" (air-relative: zero incidence, so a
+            wind turns the trajectory -- at low speed a tail wind larger than the horizontal
+            ground speed turns it round). Static.
+        in_plane: follow the velocity's projection on the launch plane (default): the turn
+            steers in pitch only and holds the azimuth, as a first-stage attitude program
+            does; out-of-plane velocity (from a crosswind, CG offset or misalignment during
+            the slow vertical rise, where a metre per second is a large heading change)
+            becomes sideslip instead of a heading change. False follows the full 3-D
+            velocity. Static.
     """
 
     plane_normal_i: Float[Array, "3"]
@@ -107,6 +119,8 @@ class GravityTurn(AbstractGuidance):
     kick_angle: Float[Array, ""]
     kick_duration: Float[Array, ""]
     blend_duration: Float[Array, ""]
+    reference: str = eqx.field(static=True)
+    in_plane: bool = eqx.field(static=True)
 
     def __init__(
         self,
@@ -115,7 +129,13 @@ class GravityTurn(AbstractGuidance):
         kick_angle=0.05,
         kick_duration=10.0,
         blend_duration=10.0,
+        reference="earth",
+        in_plane=True,
     ):
+        self.in_plane = bool(in_plane)
+        if reference not in ("earth", "air"):
+            raise ValueError(f"reference must be 'earth' or 'air', got {reference!r}")
+        self.reference = reference
         check_finite("plane_normal_i", plane_normal_i)
         check_nonnegative("kick_time", kick_time)
         check_finite("kick_angle", kick_angle)
@@ -130,9 +150,15 @@ class GravityTurn(AbstractGuidance):
     def direction(self, t, state, cond):
         s = jnp.clip((t - self.kick_time) / self.kick_duration, 0.0, 1.0)
         kick = self._in_plane(cond, jnp.pi / 2 - self.kick_angle * s)
-        v_air_i = cond.dcm_ib @ cond.air.v_air_b
+        if self.reference == "air":
+            v_ref_i = cond.dcm_ib @ cond.air.v_air_b
+        else:
+            v_ref_i = cond.dcm_ei.T @ cond.v_e
+        if self.in_plane:
+            n = safe_normalize(self.plane_normal_i)
+            v_ref_i = v_ref_i - (v_ref_i @ n) * n
         w = _smoothstep((t - self.kick_time - self.kick_duration) / self.blend_duration)
-        return safe_normalize((1.0 - w) * kick + w * safe_normalize(v_air_i))
+        return safe_normalize((1.0 - w) * kick + w * safe_normalize(v_ref_i))
 
     def jump_times(self):
         t1 = self.kick_time + self.kick_duration

@@ -168,6 +168,8 @@ def _guidance(t: Table, plane_normal_i) -> AbstractGuidance:
             kick_angle=t.get("kick_angle_deg", 3.0, lo=-45, hi=45) * DEG,
             kick_duration=t.get("kick_duration_s", 10.0, lo=0, strict_lo=True),
             blend_duration=t.get("blend_duration_s", 10.0, lo=0, strict_lo=True),
+            reference=t.choice("reference", {"earth", "air"}, "earth"),
+            in_plane=t.choice("in_plane", {True, False}, True),
         )
     elif kind == "pitch_program":
         times = t.vector("times_s", (None,))

@@ -172,14 +172,31 @@ WINDS = {
 }
 
 
+def _air_referenced(vehicle):
+    """The vehicle with its gravity turn following the full air-relative velocity."""
+    g = vehicle.command.guidance
+    turn = GravityTurn(
+        g.plane_normal_i,
+        g.kick_time,
+        g.kick_angle,
+        g.kick_duration,
+        g.blend_duration,
+        "air",
+        in_plane=False,
+    )
+    return eqx.tree_at(lambda v: v.command.guidance, vehicle, turn)
+
+
 @pytest.fixture(scope="module")
 def windy(scenario):
-    """name -> (controlled (traj, channels, attitude errors), uncontrolled (traj, channels))."""
+    """name -> (controlled (traj, channels, attitude errors), uncontrolled (traj, channels)),
+    the controlled flights with the zero-incidence (air-referenced) gravity turn."""
     off = eqx.tree_at(lambda v: v.command, scenario.vehicle, ZeroGimbal())
+    air = _air_referenced(scenario.vehicle)
     out = {}
     for name, wind in WINDS.items():
         env = eqx.tree_at(lambda e: e.wind, scenario.env, wind)
-        flown = dataclasses.replace(scenario, env=env).simulate()
+        flown = dataclasses.replace(scenario, env=env, vehicle=air).simulate()
         errors = np.asarray(_attitude_errors(flown))
         loose = dataclasses.replace(scenario, env=env, vehicle=off).simulate()
         out[name] = ((flown, _numpy(flown), errors), (loose, _numpy(loose)))
@@ -249,16 +266,39 @@ def test_without_control_the_vehicle_departs(windy, name):
     assert early_impact and traj.status_name() == "event"
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="GravityTurn blends to the air-relative velocity at ~100-170 m/s, where a 25 m/s "
-    "crosswind tilts it by 8-14 deg: the turn follows the wind (heading 27 deg at burnout "
-    "for a 90 deg azimuth); see the guidance review",
-)
-def test_gravity_turn_holds_its_azimuth_in_a_crosswind(windy):
+def test_air_referenced_gravity_turn_follows_a_crosswind(windy):
+    """The zero-incidence turn steers with the air: a 25 m/s crosswind tilts the air-relative
+    velocity by 8-14 deg at 100-170 m/s when the turn blends to it, and the heading follows."""
     (traj, ch, _), _ = windy["crosswind"]
     powered = ch["time_s"] <= 162.0
-    assert abs(ch["heading_rad"][powered][-1] - 90 * DEG) < 10 * DEG
+    assert abs(ch["heading_rad"][powered][-1] - 90 * DEG) > 10 * DEG
+
+
+@pytest.fixture(scope="module")
+def crosswind_earth(scenario):
+    """The default (Earth-referenced) gravity turn in the 25 m/s crosswind."""
+    env = eqx.tree_at(lambda e: e.wind, scenario.env, WINDS["crosswind"])
+    traj = dataclasses.replace(scenario, env=env).simulate()
+    return traj, _numpy(traj)
+
+
+def test_earth_referenced_gravity_turn_holds_its_azimuth_in_a_crosswind(scenario, crosswind_earth):
+    """The default turn follows the Earth-relative velocity: the wind gives incidence, held
+    by the controller, not steering. Heading stays on the 90 deg azimuth and, after the blend,
+    alpha_t is the wind's angle atan(w / V_air) plus the PD attitude error."""
+    traj, ch = crosswind_earth
+    assert scenario.vehicle.command.guidance.reference == "earth"
+    assert traj.status_name() == "ok"
+    burnout = traj.events["burnout_1"]
+    assert bool(burnout.occurred) and float(burnout.t) == pytest.approx(162.0, abs=1e-6)
+    t = ch["time_s"]
+    powered = t <= 162.0
+    assert abs(ch["heading_rad"][powered][-1] - 90 * DEG) < 1.0 * DEG
+    g = scenario.vehicle.command.guidance
+    tracked = powered & (t >= float(g.kick_time + g.kick_duration + g.blend_duration))
+    wind_angle = np.arctan2(25.0, ch["airspeed_m_s"][tracked])
+    assert np.all(ch["alpha_total_rad"][tracked] <= wind_angle + 2.0 * DEG)
+    assert ch["alpha_total_rad"][tracked].max() > 2.0 * DEG  # the wind is felt as incidence
 
 
 # --- gradients through the closed loop ------------------------------------------------------
@@ -376,11 +416,23 @@ def test_gravity_turn_rises_along_up_then_kicks_towards_the_azimuth():
         np.testing.assert_allclose(d, np.cos(theta) * ahead + np.sin(theta) * up, atol=1e-14)
         assert np.arccos(np.clip(d @ up, -1, 1)) == pytest.approx(s * 4.0 * DEG, rel=1e-9)
         assert abs(d @ np.asarray(p)) < 1e-14
-    # After the blend: along the air-relative velocity (still air, non-rotating Earth).
+    # After the blend: along the velocity's projection on the launch plane (the default), or
+    # along the full velocity (in_plane=False); still air and a non-rotating Earth, so the
+    # Earth- and air-relative velocities are one.
     c_en = np.stack([north, east, -up], axis=1)
-    v_air = c_en @ v_ned
+    v = c_en @ v_ned
+    n = np.asarray(p) / np.linalg.norm(p)
+    v_plane = v - (v @ n) * n
+    full = {
+        reference: GravityTurn(p, 8.0, 4.0 * DEG, 10.0, 6.0, reference, in_plane=False)
+        for reference in ("earth", "air")
+    }
     for t in (24.0, 100.0):
-        np.testing.assert_allclose(direction(t), v_air / np.linalg.norm(v_air), atol=1e-14)
+        np.testing.assert_allclose(direction(t), v_plane / np.linalg.norm(v_plane), atol=1e-14)
+        assert abs(direction(t) @ n) < 1e-14
+        for law3d in full.values():
+            d3 = np.asarray(law3d.direction(t, y, conditions(t, y, env)))
+            np.testing.assert_allclose(d3, v / np.linalg.norm(v), atol=1e-14)
     np.testing.assert_allclose(np.asarray(law.jump_times()), [8.0, 18.0, 24.0])
 
 
