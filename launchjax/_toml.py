@@ -17,7 +17,6 @@ class ScenarioError(ValueError):
     """An invalid scenario file: names the key, the value and what is allowed."""
 
 
-
 class Table:
     """A TOML table that hands out typed, range-checked values and rejects unknown keys."""
 
@@ -104,5 +103,3 @@ class Table:
                 f"unknown key(s) {given} in [{self.path or 'top level'}]; "
                 f"allowed: {sorted(self.used)}"
             )
-
-

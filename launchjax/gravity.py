@@ -39,7 +39,6 @@ At the Earth's centre (r = 0), where the field is singular, U and g are returned
 NaN); nowhere else is there a singularity, the poles (x = y = 0) included.
 """
 
-
 import abc
 
 import equinox as eqx

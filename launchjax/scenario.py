@@ -14,8 +14,10 @@ Layout (every table but [vehicle] and [initial] optional)::
                   j (list, zonal), j2, g_m_s2 (uniform)
     [atmosphere]  model = "us76" | "exponential" | "vacuum", density_kg_m3, scale_height_m,
                   temperature_k
-    [wind]        model = "none" | "constant" | "profile" | "linear_shear", velocity_ned_m_s,
-                  altitudes_m, shear_ned_per_m (1/s), reference_altitude_m
+    [wind]        model = "none" | "constant" | "profile" | "linear_shear" |
+                  "directional_profile", velocity_ned_m_s, altitudes_m, shear_ned_per_m (1/s),
+                  reference_altitude_m; speed_m_s, direction_from_deg (blowing from,
+                  clockwise from north), scale (directional_profile)
     [vehicle]     mass_kg, inertia_kg_m2 ([3] or [3][3]), cg_m
     [[vehicle.aero]] type = "constant_drag" | "rate_damping" | "axisymmetric" | "wind_axis"
                   and that model's keys (see `_AERO`)
@@ -45,6 +47,7 @@ from launchjax.dynamics import FlightState
 from launchjax.environment import EllipsoidEarth, Environment, FlatEarth
 from launchjax.events import Apogee, GroundImpact, OrbitInsertion
 from launchjax.initial import initial_state
+from launchjax.launch_site import LaunchSite
 from launchjax.simulate import SOLVERS, Tolerance, simulate
 from launchjax.trajectory import Trajectory
 from launchjax.vehicle import AbstractVehicle, RigidBody
@@ -69,6 +72,7 @@ class Scenario:
     tolerance: Tolerance
     max_steps: int
     events: tuple
+    site: LaunchSite | None = None
 
     def simulate(self, y0: FlightState | None = None, **overrides) -> Trajectory:
         """Run the flight from `y0` (default the scenario's); keyword overrides go to `simulate`."""
@@ -143,7 +147,9 @@ def _atmosphere(t: _Table):
 
 
 def _wind(t: _Table):
-    model = t.choice("model", {"none", "constant", "profile", "linear_shear"}, "none")
+    model = t.choice(
+        "model", {"none", "constant", "profile", "linear_shear", "directional_profile"}, "none"
+    )
     if model == "none":
         out = wind.NoWind()
     elif model == "constant":
@@ -151,6 +157,17 @@ def _wind(t: _Table):
     elif model == "profile":
         h = t.vector("altitudes_m", (None,))
         out = wind.WindProfile(h, t.vector("velocity_ned_m_s", (len(h), 3)))
+    elif model == "directional_profile":
+        h = t.vector("altitudes_m", (None,))
+        try:
+            out = wind.DirectionalWindProfile(
+                h,
+                t.vector("speed_m_s", (len(h),)),
+                t.get("direction_from_deg", 0.0, lo=-360, hi=360) * DEG,
+                t.get("scale", 1.0, lo=0),
+            )
+        except ValueError as err:
+            raise ScenarioError(f"wind: {err}") from err
     else:
         out = wind.LinearShearWind(
             t.vector("velocity_ned_m_s", (3,)),
@@ -300,6 +317,7 @@ def parse_scenario(data: dict, name: str = "scenario") -> Scenario:
     if insertion is not None:
         # Cut-off at the energy of a circular orbit at this altitude above the equator.
         events += (OrbitInsertion(WGS84_A + insertion, float(env.gravity.mu)),)
+    site = None
     if vehicle_table.data.get("type") == "launch_vehicle":
         site = parse_launch_site(top.table("launch_site"))
         normal = site.plane_normal_i(env, t0)
@@ -328,6 +346,7 @@ def parse_scenario(data: dict, name: str = "scenario") -> Scenario:
         tolerance=tol,
         max_steps=max_steps,
         events=events,
+        site=site,
     )
 
 

@@ -20,7 +20,6 @@ with `jax.grad`; h and t broadcast against each other and the result has shape
 ``broadcast(h, t).shape + (3,)``.
 """
 
-
 import abc
 
 import equinox as eqx
@@ -45,6 +44,7 @@ __all__ = [
     "ConstantWind",
     "WindProfile",
     "LinearShearWind",
+    "DirectionalWindProfile",
 ]
 
 
@@ -255,4 +255,55 @@ class LinearShearWind(AbstractWind):
     def velocity_ned(self, h, t=0.0):
         dh = jnp.asarray(h, dtype=float) - self.h_ref
         v = self.v_ned_ref + self.shear_ned_per_m * dh[..., None]
+        return jnp.broadcast_to(v, _query_shape(h, t) + (3,))
+
+
+class DirectionalWindProfile(AbstractWind):
+    """A horizontal wind-speed profile blowing from one direction, scaled: for dispersions.
+
+    ``speed(h)`` is interpolated in `speed` over `altitudes` (clamped at the ends) and
+    multiplied by `scale`; the air moves from `direction_from` (clockwise from true north):
+    ``v_N = -scale speed(h) cos(direction_from)``, ``v_E = -scale speed(h) sin(...)``,
+    ``v_D = 0``. `scale` and `direction_from` are single leaves, so a Monte Carlo run
+    disperses the whole profile's strength and direction with two numbers.
+
+    Args:
+        altitudes: strictly increasing geometric altitudes [m], shape (n,), n >= 2.
+        speed: wind speed [m/s] >= 0 at each altitude, shape (n,).
+        direction_from: direction the wind blows from [rad] (0 north, pi/2 east).
+        scale: multiplier of the speed profile [-], >= 0.
+    """
+
+    altitudes: Float[Array, " n"]
+    speed: Float[Array, " n"]
+    direction_from: Float[Array, ""]
+    scale: Float[Array, ""]
+
+    def __init__(self, altitudes, speed, direction_from=0.0, scale=1.0):
+        require_x64()
+        if np.ndim(altitudes) != 1 or np.shape(altitudes)[0] < 2:
+            raise ValueError(
+                f"altitudes must be 1-D with at least 2 knots, got shape {np.shape(altitudes)}"
+            )
+        n = np.shape(altitudes)[0]
+        if np.shape(speed) != (n,):
+            raise ValueError(f"speed must have shape ({n},), got shape {np.shape(speed)}")
+        check_finite("altitudes", altitudes)
+        check_nonnegative("speed", speed)
+        check_finite("direction_from", direction_from)
+        check_nonnegative("scale", scale)
+        if is_concrete(altitudes) and not np.all(np.diff(np.asarray(altitudes, float)) > 0):
+            raise ValueError(f"altitudes must be strictly increasing, got {altitudes!r}")
+        self.altitudes = jnp.asarray(altitudes, dtype=float)
+        self.speed = jnp.asarray(speed, dtype=float)
+        self.direction_from = jnp.asarray(direction_from, dtype=float)
+        self.scale = jnp.asarray(scale, dtype=float)
+
+    def velocity_ned(self, h, t=0.0):
+        h = jnp.asarray(h, dtype=float)
+        s = self.scale * interp1d(h, self.altitudes, self.speed)
+        v = jnp.stack(
+            [-s * jnp.cos(self.direction_from), -s * jnp.sin(self.direction_from), 0.0 * s],
+            axis=-1,
+        )
         return jnp.broadcast_to(v, _query_shape(h, t) + (3,))
