@@ -3,6 +3,7 @@
 launchjax run [SCENARIO] [-o OUT]    fly a built-in scenario (by name) or a TOML file
 launchjax validate [-o OUT]          NESC check cases vs the reference simulations
 launchjax list                       the built-in scenarios
+launchjax montecarlo CONFIG -n N     dispersed flights of a campaign (built-in or TOML)
 """
 
 from __future__ import annotations
@@ -94,6 +95,52 @@ def cmd_validate(args) -> int:
     return validate_main(output=args.output, cases=args.cases, plots=not args.no_plots)
 
 
+def cmd_montecarlo(args) -> int:
+    from launchjax.montecarlo_config import builtin_campaigns, load_campaign
+    from launchjax.montecarlo_report import format_report, report
+    from launchjax.scenario import ScenarioError
+
+    overrides = {} if args.seed is None else {"seed": args.seed}
+    try:
+        mc = load_campaign(args.config, **overrides)
+    except ScenarioError as err:
+        known = ", ".join(sorted(builtin_campaigns()))
+        print(f"launchjax montecarlo: {err} (built-in campaigns: {known})", file=sys.stderr)
+        return 2
+    out = pathlib.Path(args.output)
+    start = time.perf_counter()
+    try:
+        result = mc.run(args.n, out, chunk=args.chunk, resume=args.resume, progress=not args.quiet)
+    except (FileExistsError, ValueError) as err:
+        print(f"launchjax montecarlo: {err}", file=sys.stderr)
+        return 2
+    elapsed = time.perf_counter() - start
+    rep = report(result) | {
+        "wall_time_s": elapsed,
+        "compile_time_s": mc.compile_seconds.get(args.chunk),
+    }
+    (out / "statistics.json").write_text(json.dumps(rep, indent=1, default=float) + "\n")
+    written = [str(out / "samples"), str(out / "manifest.json"), str(out / "statistics.json")]
+    if not args.no_plots:
+        try:
+            from launchjax.plots import montecarlo_plots
+
+            files = montecarlo_plots(result, out / "plots")
+            written.append(f"{len(files)} plots in {out / 'plots'}")
+        except ImportError:
+            written.append("no plots (matplotlib is not installed: pip install launchjax[plot])")
+    print(format_report(rep))
+    compile_s = rep["compile_time_s"]
+    compiled = (
+        "nothing left to compute: every chunk was done"
+        if compile_s is None
+        else f"{compile_s:.1f} s of it compiling"
+    )
+    print(f"run time      {elapsed:.1f} s ({compiled})")
+    print("wrote         " + "\n              ".join(written))
+    return 0
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="launchjax", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -111,6 +158,16 @@ def main(argv=None) -> int:
     val.set_defaults(func=cmd_validate)
     lst = sub.add_parser("list", help="list the built-in scenarios")
     lst.set_defaults(func=cmd_list)
+    mc = sub.add_parser("montecarlo", help="fly a campaign of dispersed flights")
+    mc.add_argument("config", help="built-in campaign name (falcon9_ft) or TOML path")
+    mc.add_argument("-n", type=int, required=True, help="number of samples")
+    mc.add_argument("--seed", type=int, default=None, help="master seed (default the file's)")
+    mc.add_argument("-o", "--output", default="out/montecarlo", help="output directory")
+    mc.add_argument("--chunk", type=int, default=256, help="samples per compiled call")
+    mc.add_argument("--resume", action="store_true", help="continue the run in the directory")
+    mc.add_argument("--no-plots", action="store_true", help="skip the plots")
+    mc.add_argument("--quiet", action="store_true", help="no progress bar")
+    mc.set_defaults(func=cmd_montecarlo)
     args = parser.parse_args(argv)
     return args.func(args)
 

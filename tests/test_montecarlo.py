@@ -1,0 +1,440 @@
+"""Monte Carlo: reproducible sampling, chunking, resume, failure handling, specs, orbit maths.
+
+References are closed forms and independent checks, not the code's own earlier output:
+
+- sampling is a pure function of (seed, index): chunk sizes 1, 7 and 64 and an interrupted
+  and resumed run give identical tables; extending N keeps the first N; seeds differ;
+- the draws follow the requested distributions (moments and correlation within sampling
+  error, bounds of the truncated normal, occurrence frequency);
+- a sample made to fail (NaN drag coefficient) is flagged `nonfinite`, excluded from the
+  statistics, and the others equal their values in a batch without it;
+- bad specs are rejected with the entry named;
+- the impact point and orbit elements against an integrated vacuum flight and a circular
+  orbit.
+
+Flights here are a small ballistic body (one compiled program per chunk size, shared by the
+tests through module fixtures); the Falcon 9 campaign is flown by the CLI test.
+"""
+
+from __future__ import annotations
+
+import json
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import launchjax as lj
+from launchjax import orbit
+from launchjax.cli import builtin_scenarios
+from launchjax.dispersions import (
+    Correlation,
+    Dispersion,
+    DispersionError,
+    DispersionSet,
+    LogNormal,
+    Normal,
+    Occurrence,
+    TruncatedNormal,
+    Uniform,
+)
+from launchjax.montecarlo import FlightModel, MonteCarlo, MonteCarloResult, SampleStatus, _Store
+
+DEG = np.pi / 180.0
+
+
+def _model():
+    env = lj.Environment.spherical()
+    body = lj.RigidBody(mass=10.0, inertia=[1.0, 1.0, 1.0], aero=lj.ConstantDrag(0.3, 0.01))
+    y0 = lj.initial_state(
+        env,
+        latitude=0.1,
+        longitude=0.2,
+        altitude=2000.0,
+        mass=10.0,
+        velocity_ned=[0.0, 150.0, -150.0],
+    )
+    return FlightModel(body, env, y0=y0, events=(lj.GroundImpact(),))
+
+
+SPEC = [
+    Dispersion("cd", "vehicle.aero.cd", Normal(0.05), mode="relative"),
+    Dispersion("v_up", "y0.v_i[2]", Uniform(-5.0, 5.0)),
+    # One sample in five has no drag coefficient at all: it must be flagged, not poison others.
+    Dispersion(
+        "broken", "vehicle.aero.cd", Occurrence(0.8, 1.0, 1.0, otherwise=np.nan), mode="factor"
+    ),
+]
+N = 20
+
+
+@pytest.fixture(scope="module")
+def mc():
+    return MonteCarlo(
+        _model(),
+        DispersionSet(SPEC),
+        t1=60.0,
+        ts=np.linspace(0, 60, 61),
+        seed=3,
+        max_steps=512,
+        history_channels=["altitude_m"],
+        history_samples=5,
+    )
+
+
+@pytest.fixture(scope="module")
+def reference(mc):
+    """The campaign in one chunk of 64 (padded)."""
+    return mc.run(N, chunk=64, progress=False).table
+
+
+def _assert_same(a, b, exact=True):
+    """Tables equal: bitwise, or (across batch widths) to round-off."""
+    assert list(a.columns) == list(b.columns)
+    for c in a.columns:
+        x, y = a[c].to_numpy(), b[c].to_numpy()
+        if exact or x.dtype.kind != "f":
+            np.testing.assert_array_equal(x, y, err_msg=c)
+        else:
+            # The apogee of these near-degenerate (e ~ 1) conics amplifies round-off by
+            # 1 / (1 - e); everything else agrees to 1e-12 or better.
+            rtol = 1e-7 if c == "orbit_apogee_altitude_m" else 1e-10
+            np.testing.assert_allclose(x, y, rtol=rtol, atol=1e-8, err_msg=c)
+
+
+@pytest.mark.parametrize("chunk", [1, 7])
+def test_results_do_not_depend_on_chunk_size(mc, reference, chunk):
+    """Chunks of 1, 7 and 64 (padded) give the same samples. XLA vectorises different batch
+    widths differently, so values may differ in the last bits (measured: 1e-13 relative)."""
+    _assert_same(mc.run(N, chunk=chunk, progress=False).table, reference, exact=False)
+
+
+def test_campaign_flies_and_flags_the_broken_samples(mc, reference):
+    status = reference["status"].to_numpy()
+    broken = np.isnan(reference["disp.broken"].to_numpy())
+    assert 0 < broken.sum() < N
+    np.testing.assert_array_equal(status[broken], SampleStatus.nonfinite)
+    assert np.all(status[~broken] == SampleStatus.ok)
+    # The good ones hit the ground (not a failure for a body without a launch site).
+    assert np.all(np.isfinite(reference["event.ground_impact_s"][~broken]))
+
+
+def test_a_failed_sample_leaves_the_others_unchanged_and_out_of_the_statistics(mc, reference):
+    good = reference["index"].to_numpy()[reference["status"].to_numpy() == 0]
+    alone = mc.run_indices(good[:7], chunk=7)  # a batch of good samples only
+    ref = reference.set_index("index").loc[good[:7]]
+    for c in ("cutoff_altitude_m", "event.ground_impact_s", "max_qbar_pa", "t_final_s"):
+        np.testing.assert_allclose(alone[c], ref[c].to_numpy(), rtol=1e-10, atol=1e-8, err_msg=c)
+    res = MonteCarloResult.from_columns(
+        {c: reference[c].to_numpy() for c in reference.columns}, mc.ts, 0
+    )
+    stat = res.statistics(["max_qbar_pa"])["max_qbar_pa"]
+    assert stat["n"] == len(good)
+    assert np.isfinite(stat["mean"])
+    assert res.failure_rate()["failures"] == N - len(good)
+
+
+def test_killed_run_resumes_to_identical_results_and_extends(mc, reference, tmp_path, monkeypatch):
+    out = tmp_path / "run"
+    from launchjax import montecarlo
+
+    real = montecarlo._Store.write
+    calls = {"n": 0}
+
+    def dying(self, *args):
+        if calls["n"] == 2:
+            raise KeyboardInterrupt  # killed while the third chunk is being written
+        calls["n"] += 1
+        real(self, *args)
+
+    monkeypatch.setattr(montecarlo._Store, "write", dying)
+    with pytest.raises(KeyboardInterrupt):
+        mc.run(N, out, chunk=7, progress=False)
+    monkeypatch.setattr(montecarlo._Store, "write", real)
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert sorted(manifest["chunks"]) == ["0", "1"]
+    with pytest.raises(FileExistsError):
+        mc.run(N, out, chunk=7, progress=False)
+    with pytest.raises(ValueError, match="chunk"):
+        mc.run(N, out, chunk=5, resume=True, progress=False)
+    resumed = mc.run(N, out, chunk=7, resume=True, progress=False)
+    uninterrupted = mc.run(N, chunk=7, progress=False).table
+    _assert_same(resumed.table, uninterrupted)  # bitwise
+    _assert_same(resumed.table, reference, exact=False)
+    assert len(set(resumed.table["index"])) == N
+    loaded = MonteCarloResult.load(out)
+    _assert_same(loaded.table, uninterrupted)
+    # Histories of the first 5 samples, on the output grid.
+    h = loaded.histories
+    np.testing.assert_array_equal(h["index"], np.arange(5))
+    assert h["altitude_m"].shape == (5, 61)
+    # Extending to 2N keeps the first N rows exactly.
+    longer = mc.run(2 * N, out, chunk=7, resume=True, progress=False).table
+    assert len(longer) == 2 * N
+    _assert_same(longer.iloc[:N].reset_index(drop=True), uninterrupted)
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["n"] == 2 * N and manifest["seed"] == 3
+    assert {"jax", "diffrax", "machine"} <= set(manifest["versions"])
+
+
+def test_changed_configuration_cannot_resume(tmp_path):
+    model = _model()
+    kw = dict(t1=60.0, ts=np.linspace(0, 60, 61), max_steps=512)
+    spec = DispersionSet(SPEC[:1])
+    a = MonteCarlo(model, spec, seed=1, **kw)
+
+    _Store(tmp_path, a, 4, 4, resume=False)
+    b = MonteCarlo(model, spec, seed=2, **kw)
+    with pytest.raises(ValueError, match="configuration differs"):
+        _Store(tmp_path, b, 4, 4, resume=True)
+
+
+# --- sampling --------------------------------------------------------------------------
+
+
+def _draws(spec, n, seed=0):
+    model = _model()
+    spec = DispersionSet(spec) if not isinstance(spec, DispersionSet) else spec
+    spec.check(model)
+    f = jax.jit(jax.vmap(lambda i: spec.draws(model, seed, i)))
+    return {k: np.asarray(v) for k, v in f(jnp.arange(n, dtype=jnp.uint32)).items()}
+
+
+MOMENT_SPEC = [
+    Dispersion("normal", "vehicle.aero.cd", Normal(0.2, mean=1.0)),
+    Dispersion("trunc", "vehicle.aero.area", TruncatedNormal(1.0, lo=-1.5, hi=0.5)),
+    Dispersion("uniform", "vehicle.mass", Uniform(-2.0, 3.0)),
+    Dispersion(
+        "lognormal", "vehicle.massprops.inertia_b", LogNormal(0.3, median=2.0), mode="factor"
+    ),
+    Dispersion("occurs", "y0.m", Occurrence(0.3, 5.0, 7.0, otherwise=-1.0), mode="replace"),
+    Dispersion("a", "y0.v_i[0]", Normal(1.0)),
+    Dispersion("b", "y0.v_i[1]", Uniform(0.0, 1.0)),
+    Dispersion("vec", "y0.w_b", Normal(1.0), per_element=True),
+]
+MOMENT_CORR = [Correlation(("a", "b"), ((1.0, 0.6), (0.6, 1.0)))]
+
+
+@pytest.fixture(scope="module")
+def many():
+    return _draws(DispersionSet(MOMENT_SPEC, MOMENT_CORR), 40_000)
+
+
+@pytest.mark.parametrize("name", ["normal", "trunc", "uniform", "lognormal"])
+def test_draws_have_the_requested_mean_and_variance(many, name):
+    dist = next(d.distribution for d in MOMENT_SPEC if d.name == name)
+    mean, var = dist.moments()
+    x = many[name]
+    n = x.size
+    # Mean within 4 standard errors; variance within 4 standard errors of the sample
+    # variance (from the sample fourth moment).
+    assert abs(x.mean() - mean) < 4 * np.sqrt(var / n)
+    m4 = np.mean((x - x.mean()) ** 4)
+    assert abs(x.var(ddof=1) - var) < 4 * np.sqrt((m4 - var**2) / n)
+
+
+def test_truncated_uniform_occurrence_and_per_element_draws(many):
+    assert many["trunc"].min() >= -1.5 and many["trunc"].max() <= 0.5
+    assert many["uniform"].min() >= -2.0 and many["uniform"].max() <= 3.0
+    occ = many["occurs"]
+    happened = occ != -1.0
+    p = happened.mean()
+    assert abs(p - 0.3) < 4 * np.sqrt(0.3 * 0.7 / occ.size)
+    assert occ[happened].min() >= 5.0 and occ[happened].max() <= 7.0
+    assert abs(occ[happened].mean() - 6.0) < 0.02
+    vec = many["vec"]
+    assert vec.shape == (40_000, 3)
+    c = np.corrcoef(vec.T)
+    assert np.all(np.abs(c[np.triu_indices(3, 1)]) < 0.03)  # independent elements
+
+
+def test_correlated_pair_follows_the_gaussian_copula(many):
+    from scipy.stats import norm
+
+    a, b = many["a"], many["b"]
+    # b is uniform through Phi: its underlying normal has correlation 0.6 with a.
+    z_b = norm.ppf(b)
+    r = np.corrcoef(a, z_b)[0, 1]
+    assert abs(r - 0.6) < 4 * (1 - 0.6**2) / np.sqrt(a.size)
+    assert abs(b.mean() - 0.5) < 0.01
+
+
+def test_sampling_is_a_function_of_seed_and_index_only():
+    spec = MOMENT_SPEC[:3]
+    a = _draws(spec, 50, seed=0)
+    b = _draws(spec, 50, seed=0)
+    c = _draws(spec, 50, seed=1)
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k])
+        assert not np.any(a[k] == c[k])
+    # Adding an entry keeps the others' draws (per-entry keys).
+    d = _draws(spec + [Dispersion("extra", "y0.m", Normal(1.0))], 50, seed=0)
+    for k in a:
+        np.testing.assert_array_equal(a[k], d[k])
+    # Index 17 drawn alone equals index 17 of the batch (to the last bit or two: eager and
+    # compiled code may fuse the transform's multiply-add differently).
+    model = _model()
+    one = DispersionSet(spec).check(model).draws(model, 0, 17)
+    for k in a:
+        assert float(one[k]) == pytest.approx(a[k][17], rel=1e-15, abs=0)
+
+
+def test_apply_changes_exactly_the_named_leaves():
+    model = _model()
+    spec = DispersionSet(
+        [
+            Dispersion("shift", "y0.r_i[2]", Normal(1.0)),
+            Dispersion(
+                "scale", ("vehicle.aero.cd", "vehicle.aero.area"), Normal(0.1), mode="relative"
+            ),
+        ]
+    ).check(model)
+    draws = {"shift": jnp.asarray(2.5), "scale": jnp.asarray(0.2)}
+    out = spec.apply(model, draws)
+    assert float(out.y0.r_i[2]) == float(model.y0.r_i[2]) + 2.5
+    assert float(out.y0.r_i[0]) == float(model.y0.r_i[0])
+    assert float(out.vehicle.aero.cd) == pytest.approx(0.3 * 1.2, rel=1e-15)
+    assert float(out.vehicle.aero.area) == pytest.approx(0.01 * 1.2, rel=1e-15)
+
+
+@pytest.mark.parametrize(
+    "spec, corr, match",
+    [
+        ([Dispersion("x", "vehicle.aero.cdd", Normal(0.1))], (), "has no field 'cdd'"),
+        ([Dispersion("x", "vehicle.aero.cd", Normal(-0.1))], (), "sigma = -0.1 must be >= 0"),
+        ([Dispersion("x", "y0.v_i[5]", Normal(0.1))], (), r"shape \(3,\), index \[5\]"),
+        ([Dispersion("x", "vehicle.aero.cd", Uniform(2.0, 1.0))], (), "lo = 2.0 must be <= hi"),
+        ([Dispersion("x", "vehicle.aero.cd", Normal(0.1), mode="scale")], (), "mode 'scale'"),
+        ([Dispersion("x", "vehicle.aero.cd", LogNormal(0.1))], (), "use mode 'factor'"),
+        ([Dispersion("x", "env.shape", Normal(0.1))], (), "not a float array"),
+        (
+            [
+                Dispersion("x", "vehicle.aero.cd", Normal(0.1)),
+                Dispersion("x", "vehicle.mass", Normal(0.1)),
+            ],
+            (),
+            "names must be unique",
+        ),
+        (
+            [
+                Dispersion("a", "vehicle.aero.cd", Normal(0.1)),
+                Dispersion("b", "vehicle.mass", Normal(0.1)),
+                Dispersion("c", "vehicle.massprops.cg_b[0]", Normal(0.1)),
+            ],
+            [Correlation(("a", "b", "c"), ((1, 0.9, -0.9), (0.9, 1, 0.9), (-0.9, 0.9, 1)))],
+            "not positive semi-definite",
+        ),
+        (
+            [Dispersion("a", "vehicle.aero.cd", Normal(0.1))],
+            [Correlation(("a", "zz"), ((1, 0), (0, 1)))],
+            r"unknown dispersion names \['zz'\]",
+        ),
+        (
+            [
+                Dispersion("a", "vehicle.aero.cd", Normal(0.1)),
+                Dispersion("b", "vehicle.mass", Normal(0.1)),
+            ],
+            [Correlation(("a", "b"), ((1, 0.5), (0.4, 1)))],
+            "not symmetric",
+        ),
+    ],
+)
+def test_bad_specs_are_rejected_naming_the_entry(spec, corr, match):
+    with pytest.raises(DispersionError, match=match) as err:
+        DispersionSet(spec, corr).check(_model())
+    assert "dispersions[" in str(err.value) or "correlations[" in str(err.value)
+
+
+def test_bad_runner_arguments(mc):
+    with pytest.raises(ValueError, match="n must be a positive integer"):
+        mc.run(0, progress=False)
+    with pytest.raises(ValueError, match="chunk must be a positive integer"):
+        mc.run(4, chunk=0, progress=False)
+    with pytest.raises(ValueError, match="history_channels"):
+        MonteCarlo(
+            _model(), DispersionSet([]), t1=1.0, ts=[0.0, 1.0], history_channels=["altitude_km"]
+        )
+    with pytest.raises(ValueError, match="seed"):
+        MonteCarlo(_model(), DispersionSet([]), t1=1.0, ts=[0.0, 1.0], seed=-1)
+
+
+# --- orbit maths ------------------------------------------------------------------------
+
+
+def test_impact_point_matches_an_integrated_vacuum_flight():
+    """A suborbital vacuum flight over a rotating sphere under point-mass gravity: the IIP
+    from the state at t = 5 s equals where and when the integrated flight hits the ground."""
+    radius = 6371e3
+    env = lj.Environment(
+        shape=lj.EllipsoidEarth.sphere(radius),
+        omega=7.292115e-5,
+        gravity=lj.PointMassGravity(3.986004418e14),
+        atmosphere=lj.Vacuum(),
+    )
+    body = lj.RigidBody(mass=1.0, inertia=[1.0, 1.0, 1.0], aero=lj.NoAerodynamics())
+    y0 = lj.initial_state(
+        env,
+        latitude=0.3,
+        longitude=-1.0,
+        altitude=50e3,
+        mass=1.0,
+        velocity_ned=[1200.0, 2500.0, -900.0],
+    )
+    traj = lj.simulate(
+        body,
+        env,
+        y0,
+        t1=2000.0,
+        ts=jnp.array([0.0, 5.0]),
+        tolerance=lj.Tolerance().scaled(1e-3),
+        events=(lj.GroundImpact(),),
+    )
+    hit = traj.events["ground_impact"]
+    assert bool(hit.occurred)
+    y5 = jax.tree.map(lambda a: a[1], traj.ys)
+    iip = orbit.impact_point(y5.r_i, y5.v_i, 5.0, 3.986004418e14, radius, env)
+    assert bool(iip["impacts"])
+    r_e = env.dcm_ei(hit.t) @ hit.state.r_i
+    lat, lon, _ = env.shape.geodetic(r_e)
+    assert float(iip["time_s"]) == pytest.approx(float(hit.t), abs=1e-4)
+    assert float(iip["latitude_rad"]) == pytest.approx(float(lat), abs=1e-8)
+    assert float(iip["longitude_rad"]) == pytest.approx(float(lon), abs=1e-8)
+
+
+def test_orbit_elements_of_circular_and_escaping_states():
+    mu, r = 3.986004418e14, 7000e3
+    v = np.sqrt(mu / r)
+    inc = 0.4
+    el = orbit.elements(
+        jnp.array([r, 0, 0.0]), jnp.array([0, v * np.cos(inc), v * np.sin(inc)]), mu
+    )
+    assert float(el["eccentricity"]) < 1e-12
+    assert float(el["semi_major_axis_m"]) == pytest.approx(r, rel=1e-12)
+    assert float(el["inclination_rad"]) == pytest.approx(inc, abs=1e-12)
+    assert float(el["perigee_radius_m"]) == pytest.approx(r, rel=1e-12)
+    assert float(el["apogee_radius_m"]) == pytest.approx(r, rel=1e-12)
+    # The circular orbit never hits a smaller sphere; an escaping state neither.
+    env = lj.Environment.spherical()
+    for speed in (v, 1.5 * v):
+        iip = orbit.impact_point(
+            jnp.array([r, 0, 0.0]), jnp.array([0, speed, 0.0]), 0.0, mu, 6371e3, env
+        )
+        assert not bool(iip["impacts"]) and np.isnan(float(iip["time_s"]))
+
+
+def test_flight_model_rebuilds_a_consistent_launch():
+    """Dispersing the launch azimuth turns the guidance plane with it; dispersing the
+    propellant re-anchors the mass-properties interpolation."""
+    sc = lj.load_scenario(builtin_scenarios()["falcon9_ft"])
+    model = FlightModel.from_scenario(sc)
+    model = eqx.tree_at(lambda m: m.site.azimuth, model, 60 * DEG)
+    model = eqx.tree_at(lambda m: m.vehicle.stages[0].propellant_mass, model, 400e3)
+    vehicle, env, y0, events = model.build()
+    normal = np.asarray(vehicle.command.guidance.plane_normal_i)
+    np.testing.assert_allclose(normal, np.asarray(model.site.plane_normal_i(env, 0.0)), atol=1e-15)
+    mp = vehicle.stages[0].massprops
+    assert float(mp.m_full) == pytest.approx(float(y0.m), rel=1e-15)
+    assert float(mp.m_full - mp.m_empty) == pytest.approx(400e3, rel=1e-12)
+    assert [e.name for e in events][0] == "tower_clear"

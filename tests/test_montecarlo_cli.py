@@ -1,0 +1,155 @@
+"""Monte Carlo campaign files and `launchjax montecarlo`: parsing, errors, one real campaign.
+
+The built-in falcon9_ft campaign is parsed and checked without flying; the CLI test flies
+six dispersed Falcon 9 ascents (one compilation, ~1 min) and checks the files, the statistics
+and that a re-run with --resume has nothing left to do.
+"""
+
+from __future__ import annotations
+
+import json
+import tomllib
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from launchjax import cli
+from launchjax.dispersions import Occurrence, TruncatedNormal
+from launchjax.montecarlo_config import builtin_campaigns, load_campaign
+from launchjax.scenario import ScenarioError
+from launchjax.wind import DirectionalWindProfile
+
+DEG = np.pi / 180.0
+
+
+def test_builtin_campaign_parses_with_its_dispersions():
+    assert "falcon9_ft" in builtin_campaigns()
+    mc = load_campaign("falcon9_ft")
+    names = [d.name for d in mc.dispersions.dispersions]
+    for expected in (
+        "thrust_1",
+        "mass_flow_1",
+        "isp_1",
+        "dry_mass_1",
+        "propellant_mass_1",
+        "ca_scale",
+        "cn_scale",
+        "x_cp_shift",
+        "cg_offset_y",
+        "inertia_scale",
+        "thrust_misalignment",
+        "wind_scale",
+        "wind_direction",
+        "launch_azimuth",
+        "attitude_error",
+        "engine_out",
+    ):
+        assert expected in names
+    (corr,) = mc.dispersions.correlations
+    assert corr.names == ("thrust_1", "mass_flow_1") and corr.matrix[0][1] == 0.9
+    by_name = {d.name: d for d in mc.dispersions.dispersions}
+    assert isinstance(by_name["propellant_mass_1"].distribution, TruncatedNormal)
+    assert isinstance(by_name["engine_out"].distribution, Occurrence)
+    # Degrees in the file, radians in the model.
+    assert by_name["launch_azimuth"].distribution.sigma == pytest.approx(0.1 * DEG)
+    # The campaign's wind replaces the scenario's still air; nominal scale 0.
+    assert isinstance(mc.model.env.wind, DirectionalWindProfile)
+    assert float(mc.model.env.wind.scale) == 0.0
+    assert mc.limits.max_alpha == pytest.approx(15 * DEG)
+    assert mc.limits.max_qbar_alpha == pytest.approx(400e3 / DEG)
+    assert mc.max_steps == 1500 and mc.history_samples == 100
+    assert mc.ts[1] - mc.ts[0] == 1.0 and mc.t1 == 200.0
+
+
+def _campaign(tmp_path, extra: str) -> str:
+    path = tmp_path / "c.toml"
+    path.write_text('scenario = "nesc_06"\n' + extra)
+    return str(path)
+
+
+@pytest.mark.parametrize(
+    "extra, match",
+    [
+        (
+            '[[dispersion]]\nname = "a"\npath = "vehicle.aero.cdd"\ndistribution = "normal"\n'
+            "sigma = 0.1\n",
+            "has no field 'cdd'",
+        ),
+        (
+            '[[dispersion]]\nname = "a"\npath = "vehicle.aero.cd"\ndistribution = "normal"\n'
+            "sigma = -0.1\n",
+            "sigma = -0.1 must be >= 0",
+        ),
+        (
+            '[[dispersion]]\nname = "a"\npath = "vehicle.aero.cd"\ndistribution = "gauss"\n'
+            "sigma = 0.1\n",
+            r"dispersion\[0\].distribution = 'gauss' must be one of",
+        ),
+        (
+            '[[dispersion]]\nname = "a"\npath = "vehicle.aero.cd"\ndistribution = "normal"\n'
+            "sigma = 0.1\nsigmaa = 2\n",
+            r"unknown key\(s\) dispersion\[0\].sigmaa",
+        ),
+        ("[montecarlo]\nmax_steps = 0\n", "montecarlo.max_steps = 0 must be >= 1"),
+        ('[montecarlo]\nhistory_channels = ["altitude_km"]\n', "altitude_km"),
+        (
+            '[[dispersion]]\nname = "a"\npath = "vehicle.aero.cd"\ndistribution = "normal"\n'
+            'sigma = 0.1\n[[dispersion]]\nname = "b"\npath = "vehicle.mass"\n'
+            'distribution = "normal"\nsigma = 0.1\n[[correlation]]\nnames = ["a", "b"]\n'
+            "matrix = [[1.0, 1.5], [1.5, 1.0]]\n",
+            "must lie in",
+        ),
+    ],
+)
+def test_bad_campaign_files_name_the_entry(tmp_path, extra, match):
+    with pytest.raises(ScenarioError, match=match):
+        load_campaign(_campaign(tmp_path, extra))
+
+
+def test_a_scenario_file_with_dispersion_tables_is_a_campaign(tmp_path):
+    scenario = cli.builtin_scenarios()["nesc_06"].read_text()
+    path = tmp_path / "dispersed_nesc_06.toml"
+    path.write_text(
+        scenario
+        + '\n[montecarlo]\nseed = 7\n[[dispersion]]\nname = "cd"\npath = "vehicle.aero.cd"\n'
+        'distribution = "uniform"\nlo = -0.01\nhi = 0.01\n'
+    )
+    mc = load_campaign(str(path))
+    assert mc.seed == 7 and [d.name for d in mc.dispersions.dispersions] == ["cd"]
+    assert mc.model.site is None  # a rigid body with an initial state
+
+
+def test_unknown_campaign_is_a_clear_error(capsys):
+    assert cli.main(["montecarlo", "no_such_campaign", "-n", "2"]) == 2
+    assert "built-in campaigns: falcon9_ft" in capsys.readouterr().err
+
+
+@pytest.mark.slow  # compiles the batched closed-loop Falcon 9 ascent (~1 min)
+def test_cli_flies_the_falcon9_campaign_and_resumes(tmp_path, capsys):
+    out = tmp_path / "mc"
+    argv = ["montecarlo", "falcon9_ft", "-n", "6", "--chunk", "3", "-o", str(out), "--quiet"]
+    assert cli.main(argv + ["--no-plots"]) == 0
+    text = capsys.readouterr().out
+    assert "samples       6" in text and "max_qbar_pa" in text
+    table = pd.read_parquet(out / "samples")
+    assert sorted(table["index"]) == list(range(6))
+    ok = table["status"] == 0
+    assert ok.sum() >= 4  # typical dispersions: the rare failures are engine-outs and gusts
+    good = table[ok]
+    # Burnout near 162 s (mass flow and propellant dispersed by < 1 %), max-Q tens of kPa,
+    # a sub-orbital flight with an impact point hundreds of km downrange.
+    assert np.all(np.abs(good["cutoff_time_s"] - 162.0) < 5.0)
+    assert np.all((good["max_qbar_pa"] > 20e3) & (good["max_qbar_pa"] < 60e3))
+    assert np.all(good["impact_downrange_m"] > 200e3)
+    stats = json.loads((out / "statistics.json").read_text())
+    assert stats["n"] == 6 and "cutoff_altitude_m" in stats["outcomes"]
+    assert stats["samples_needed_for_0.99865_at_90"] >= 1705
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert sorted(manifest["chunks"]) == ["0", "1"]
+    assert tomllib.loads(next(iter(manifest["config"]["config"]["sources"].values())))
+    # Everything is done: a resumed run computes nothing and compiles nothing.
+    assert cli.main(argv + ["--resume", "--no-plots"]) == 0
+    assert "nothing left to compute" in capsys.readouterr().out
+    # The same directory without --resume is refused.
+    assert cli.main(argv + ["--no-plots"]) == 2
