@@ -1,0 +1,169 @@
+"""Monte Carlo throughput: compile time, trajectories per second and peak memory vs chunk size.
+
+    python -m benchmarks.montecarlo_throughput [--campaign NAME] [--chunks 1 16 64 256 1024]
+        [--repeats N]
+    python -m benchmarks.montecarlo_throughput --summary-only N [--chunk 256]
+    python -m benchmarks.montecarlo_throughput --smoke
+
+Chunk mode: per chunk size, compile the vmapped campaign program once (timed apart), then
+fly one chunk of samples `--repeats` times (`MonteCarlo.run_indices`, results on the host;
+the run time is the median). Summary mode: `MonteCarlo.run(N, out=<temporary directory>,
+chunk=C)` end to end (files written), compiled first so that the run is timed alone; its
+memory must not grow with N. Each measurement runs in a fresh Python process, so that its
+peak RSS (`resource.getrusage(...).ru_maxrss`) is its own. Prints one JSON line per
+measurement and a human table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+from benchmarks._common import emit, time_calls
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+DEFAULT_CHUNKS = (1, 16, 64, 256, 1024)
+SMOKE_CHUNKS = (1, 4)
+
+
+def peak_rss_mib() -> float:
+    """Peak resident set size of this process so far [MiB] (ru_maxrss: KiB on Linux, bytes
+    on macOS)."""
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return peak / 2**20 if sys.platform == "darwin" else peak / 2**10
+
+
+def _load(campaign: str):
+    import launchjax
+
+    mc = launchjax.load_campaign(campaign)
+    return mc, peak_rss_mib()
+
+
+def measure_chunk(campaign: str, chunk: int, repeats: int) -> dict:
+    """Compile time and warm run time of one chunk of `chunk` samples (0..chunk-1)."""
+    mc, rss_loaded = _load(campaign)
+    mc.compiled(chunk)
+    rss_compiled = peak_rss_mib()
+    indices = np.arange(chunk)
+    cols = mc.run_indices(indices, chunk)  # first call: warm-up, outside the timing
+    timing = time_calls(mc.run_indices, indices, chunk, repeats=repeats)
+    steps = cols["solver_steps"]
+    return {
+        "what": "montecarlo_chunk",
+        "campaign": campaign,
+        "n": chunk,
+        "chunk": chunk,
+        "compile_s": mc.compile_seconds[chunk],
+        **timing,
+        "trajectories_per_s": chunk / timing["median_s"],
+        "ms_per_trajectory": 1e3 * timing["median_s"] / chunk,
+        "ok": int(np.count_nonzero(cols["status"] == 0)),
+        "solver_steps_mean": float(np.mean(steps)),
+        "solver_steps_max": int(np.max(steps)),
+        "rss_loaded_mib": rss_loaded,
+        "rss_compiled_mib": rss_compiled,
+        "peak_rss_mib": peak_rss_mib(),
+    }
+
+
+def measure_summary(campaign: str, n: int, chunk: int) -> dict:
+    """`MonteCarlo.run(n, out=<temporary directory>, chunk=chunk)` end to end, compile apart."""
+    mc, rss_loaded = _load(campaign)
+    mc.compiled(chunk)  # run() pads a short last chunk: one program for every chunk
+    rss_compiled = peak_rss_mib()
+    with tempfile.TemporaryDirectory(prefix="launchjax-mc-bench-") as out:
+        start = time.perf_counter()
+        result = mc.run(n, out=out, chunk=chunk, progress=False)
+        run_s = time.perf_counter() - start
+        counts = result.status_counts()
+        disk = sum(p.stat().st_size for p in pathlib.Path(out).rglob("*") if p.is_file())
+    return {
+        "what": "montecarlo_summary",
+        "campaign": campaign,
+        "n": n,
+        "chunk": chunk,
+        "compile_s": mc.compile_seconds[chunk],
+        "run_s": run_s,
+        "median_s": run_s,
+        "min_s": run_s,
+        "max_s": run_s,
+        "repeats": 1,
+        "trajectories_per_s": n / run_s,
+        "ms_per_trajectory": 1e3 * run_s / n,
+        "status": counts,
+        "output_mib": disk / 2**20,
+        "rss_loaded_mib": rss_loaded,
+        "rss_compiled_mib": rss_compiled,
+        "peak_rss_mib": peak_rss_mib(),
+    }
+
+
+def _in_child(spec: dict) -> dict:
+    """Run one measurement in a fresh interpreter (own peak RSS); returns its record."""
+    cmd = [sys.executable, "-m", "benchmarks.montecarlo_throughput", "--child", json.dumps(spec)]
+    proc = subprocess.run(cmd, cwd=ROOT, stdout=subprocess.PIPE, text=True, check=True)
+    line = proc.stdout.strip().splitlines()[-1]
+    print(line, flush=True)
+    return json.loads(line)
+
+
+def _table(rows: list[dict]) -> str:
+    head = (
+        f"{'what':8s} {'n':>7s} {'chunk':>6s} {'compile [s]':>12s} {'run median [s]':>15s} "
+        f"{'traj/s':>9s} {'ms/traj':>9s} {'RSS compiled [MiB]':>19s} {'peak RSS [MiB]':>15s}"
+    )
+    lines = [head]
+    for r in rows:
+        lines.append(
+            f"{r['what'].removeprefix('montecarlo_'):8s} {r['n']:7d} {r['chunk']:6d} "
+            f"{r['compile_s']:12.1f} {r['median_s']:15.3f} {r['trajectories_per_s']:9.1f} "
+            f"{r['ms_per_trajectory']:9.2f} {r['rss_compiled_mib']:19.0f} {r['peak_rss_mib']:15.0f}"
+        )
+    return "\n".join(lines)
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--campaign", default="falcon9_ft", help="built-in name or TOML path")
+    parser.add_argument("--chunks", type=int, nargs="+", default=list(DEFAULT_CHUNKS))
+    parser.add_argument("--repeats", type=int, default=3, help="warm runs per chunk size")
+    parser.add_argument(
+        "--summary-only", type=int, metavar="N", help="run N samples end to end instead"
+    )
+    parser.add_argument("--chunk", type=int, default=256, help="chunk of --summary-only")
+    parser.add_argument("--smoke", action="store_true", help="chunks 1 and 4, one repeat")
+    parser.add_argument("--child", help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    sizes = [*args.chunks, args.chunk, args.repeats, args.summary_only or 1]
+    if min(sizes) < 1:
+        parser.error("chunk sizes, --chunk, --repeats and --summary-only must be >= 1")
+    if args.child:
+        spec = json.loads(args.child)
+        kind = spec.pop("kind")
+        emit(measure_chunk(**spec) if kind == "chunk" else measure_summary(**spec))
+        return
+    if args.summary_only is not None:
+        specs = [
+            dict(kind="summary", campaign=args.campaign, n=args.summary_only, chunk=args.chunk)
+        ]
+    else:
+        chunks, repeats = (SMOKE_CHUNKS, 1) if args.smoke else (args.chunks, args.repeats)
+        specs = [
+            dict(kind="chunk", campaign=args.campaign, chunk=c, repeats=repeats) for c in chunks
+        ]
+    rows = [_in_child(s) for s in specs]
+    print()
+    print(_table(rows))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,83 @@
+"""montecarlo_plots writes the expected PNG files, and skips the plots without data.
+
+Synthetic per-sample columns through `MonteCarloResult.from_columns`: no flights are flown.
+"""
+
+import numpy as np
+import pytest
+
+from launchjax.montecarlo import MonteCarloResult, SampleStatus
+from launchjax.plots import montecarlo_plots
+
+pytest.importorskip("matplotlib")
+
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+def synthetic_columns(n=40, n_times=30, suborbital=True, histories=True, seed=0):
+    """Columns shaped like `MonteCarlo.run_indices` output; the last two samples failed."""
+    rng = np.random.default_rng(seed)
+    status = np.zeros(n, np.int8)
+    status[-2:] = (SampleStatus.ground_impact, SampleStatus.excessive_alpha)
+    cols = {
+        "index": np.arange(n),
+        "status": status,
+        "max_qbar_pa": rng.normal(32e3, 1e3, n),
+        "max_qbar_alpha_pa_rad": rng.normal(2e3, 300.0, n),
+        "cutoff_altitude_m": rng.normal(75e3, 800.0, n),
+        "cutoff_speed_inertial_m_s": rng.normal(2700.0, 20.0, n),
+        "cutoff_flight_path_angle_rad": rng.normal(0.45, 0.01, n),
+        "impact_latitude_rad": np.full(n, np.nan),
+        "impact_longitude_rad": np.full(n, np.nan),
+        "impact_downrange_m": np.full(n, np.nan),
+        "disp.thrust_1": rng.normal(0.0, 0.01, n),
+    }
+    if suborbital:
+        cols["impact_latitude_rad"] = 0.5 + rng.normal(0.0, 1e-3, n)
+        cols["impact_longitude_rad"] = -1.4 + rng.normal(0.0, 2e-3, n)
+        cols["impact_downrange_m"] = rng.normal(600e3, 5e3, n)
+    if histories:
+        s = np.linspace(0.0, 1.0, n_times)
+        scale = 1.0 + 0.02 * rng.normal(size=(n, 1))
+        alt = 80e3 * s * scale
+        down = 150e3 * s**2 * scale
+        alt[-1, n_times // 2 :] = np.nan  # a flight that ended early
+        cols["hist.altitude_m"], cols["hist.downrange_m"] = alt, down
+    return cols
+
+
+def names(paths):
+    return sorted(p.name for p in paths)
+
+
+def test_writes_every_plot(tmp_path):
+    result = MonteCarloResult.from_columns(synthetic_columns(), np.arange(30.0), 100)
+    paths = montecarlo_plots(result, tmp_path / "plots", prefix="mc_")
+    assert names(paths) == [
+        "mc_cutoff_ellipse.png",
+        "mc_impact_ellipse.png",
+        "mc_outcome_histograms.png",
+        "mc_trajectory_fan.png",
+    ]
+    for p in paths:
+        assert p.parent == tmp_path / "plots"
+        assert p.read_bytes()[:8] == PNG
+
+
+def test_skips_plots_without_data(tmp_path):
+    """An orbit (impact columns all NaN) without histories, one outcome all NaN."""
+    cols = synthetic_columns(suborbital=False, histories=False)
+    cols["cutoff_flight_path_angle_rad"][:] = np.nan
+    result = MonteCarloResult.from_columns(cols, np.arange(30.0), 0)
+    assert names(montecarlo_plots(result, tmp_path)) == [
+        "cutoff_ellipse.png",
+        "outcome_histograms.png",
+    ]
+
+
+def test_every_sample_failed(tmp_path):
+    """No ok sample: only the fan (all failed) is drawn, nothing crashes."""
+    cols = synthetic_columns(n=5)
+    cols["status"][:] = SampleStatus.max_steps
+    result = MonteCarloResult.from_columns(cols, np.arange(30.0), 3)
+    assert names(montecarlo_plots(result, tmp_path)) == ["trajectory_fan.png"]
