@@ -568,7 +568,7 @@ def dataclasses_asdict(module) -> dict:
 
 
 def _progress(total, initial, enabled):
-    from tqdm.auto import tqdm
+    from tqdm import tqdm  # plain text: also in notebooks, without ipywidgets
 
     return tqdm(
         total=total,

@@ -5,7 +5,8 @@ scenario (``scenario = "falcon9_ft"`` or a path relative to the file) and may re
 the scenario's top-level tables (e.g. a [wind] whose strength and direction are dispersed)::
 
     scenario = "falcon9_ft"
-    [montecarlo]   output_step_s = 1, max_steps = 4096, seed = 0,
+    [montecarlo]   output_step_s = 1, max_steps = 4096, seed = 0, tolerance_scale (default
+                   the scenario's [simulation] one),
                    max_alpha_deg, alpha_qbar_floor_pa = 5000, max_qbar_alpha_kpa_deg,
                    ground_impact_fails (default: true for launch vehicles),
                    history_channels = [...], history_samples = 0
@@ -42,6 +43,7 @@ from launchjax.dispersions import (
     Uniform,
 )
 from launchjax.montecarlo import Limits, MonteCarlo
+from launchjax.simulate import Tolerance
 
 __all__ = ["builtin_campaigns", "load_campaign", "parse_dispersions"]
 
@@ -199,6 +201,9 @@ def load_campaign(config, **overrides) -> MonteCarlo:
         kwargs = dict(
             output_step=mc.get("output_step_s", 1.0, lo=0, strict_lo=True),
             max_steps=int(mc.get("max_steps", 4096, lo=1)),
+            tolerance=scenario.tolerance
+            if "tolerance_scale" not in mc.data
+            else Tolerance().scaled(mc.get("tolerance_scale", lo=0, strict_lo=True)),
             seed=int(mc.get("seed", 0, lo=0, hi=2**32 - 1)),
             limits=limits,
             history_channels=channels,

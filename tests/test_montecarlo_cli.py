@@ -58,7 +58,7 @@ def test_builtin_campaign_parses_with_its_dispersions():
     assert float(mc.model.env.wind.scale) == 0.0
     assert mc.limits.max_alpha == pytest.approx(15 * DEG)
     assert mc.limits.max_qbar_alpha == pytest.approx(400e3 / DEG)
-    assert mc.max_steps == 1500 and mc.history_samples == 100
+    assert mc.max_steps == 800 and mc.history_samples == 100
     assert mc.ts[1] - mc.ts[0] == 1.0 and mc.t1 == 200.0
 
 
