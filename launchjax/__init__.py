@@ -54,6 +54,7 @@ from launchjax.events import Apogee as Apogee
 from launchjax.events import ConditionEvent as ConditionEvent
 from launchjax.events import EventRecord as EventRecord
 from launchjax.events import GroundImpact as GroundImpact
+from launchjax.events import IncidenceLimit as IncidenceLimit
 from launchjax.frames import WGS84 as WGS84
 from launchjax.frames import Ellipsoid as Ellipsoid
 from launchjax.gravity import AbstractGravity as AbstractGravity

@@ -143,8 +143,8 @@ class DiagnosticsView:
     mass, the pressure). Reading `altitude`/`latitude`/`longitude`/`r_e` computes only the
     geodetic position; any other `Conditions` field the environment (`conditions`); only
     the vehicle's fields (`loads`, `cg_b`, `inertia_b`, `phase`, `held`) the full
-    `evaluate`. What is never read is never traced, which keeps compile time (the root
-    finder differentiates every condition) and run time down.
+    `evaluate` (`phase` is known without it). What is never read is never traced, which
+    keeps compile time (the root finder differentiates every condition) and run time down.
     """
 
     _GEODETIC = ("r_e", "latitude", "longitude", "altitude")
@@ -156,6 +156,8 @@ class DiagnosticsView:
         if name.startswith("_"):
             raise AttributeError(name)
         t, y, vehicle, env, phase = self._args
+        if name == "phase":
+            return jnp.asarray(phase)
         if name in self._GEODETIC:
             r_e = env.dcm_ei(t) @ y.r_i
             lat, lon, h = env.shape.geodetic(r_e)

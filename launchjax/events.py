@@ -23,6 +23,7 @@ __all__ = [
     "AltitudeCrossing",
     "ConditionEvent",
     "OrbitInsertion",
+    "IncidenceLimit",
     "EventRecord",
 ]
 
@@ -121,6 +122,38 @@ class OrbitInsertion(AbstractEvent):
         target = -self.mu / (2.0 * self.semi_major_axis)
         energy = 0.5 * jnp.sum(y.v_i**2) - self.mu / jnp.linalg.norm(y.r_i)
         return (target - energy) / jnp.abs(target)
+
+
+class IncidenceLimit(AbstractEvent):
+    """Loss of control: alpha_t exceeds `limit` [rad] at dynamic pressure: terminal.
+
+    The condition limit - alpha_t min(q-bar / qbar_floor, 1) is continuous in time and falls
+    through zero when alpha_t > limit at q-bar >= qbar_floor [Pa] (below the floor a larger
+    alpha_t is needed: on the pad and in near-vacuum alpha_t is ill-defined and harmless).
+    Monte Carlo runs use it to stop a tumbling sample at once instead of integrating it to
+    `max_steps` (under vmap its whole chunk would wait for it). `phases` (static) limits the
+    check to those flight phases (e.g. the powered ones: a spent stage coasting without
+    thrust has no control authority and may tumble harmlessly); None checks every phase.
+    """
+
+    limit: float
+    qbar_floor: float
+    phases: tuple[int, ...] | None = eqx.field(static=True)
+    name: str = eqx.field(static=True)
+    terminal: bool = eqx.field(static=True)
+    direction: bool | None = eqx.field(static=True)
+
+    def __init__(self, limit, qbar_floor=5000.0, phases=None, name="loss_of_control"):
+        self.limit, self.qbar_floor = limit, qbar_floor
+        self.phases = None if phases is None else tuple(int(p) for p in phases)
+        self.name, self.terminal, self.direction = name, True, False
+
+    def condition(self, t, y, diag):
+        weight = jnp.minimum(diag.air.qbar / self.qbar_floor, 1.0)
+        if self.phases is not None:
+            active = jnp.any(jnp.asarray(diag.phase) == jnp.asarray(self.phases))
+            weight = jnp.where(active, weight, 0.0)
+        return self.limit - diag.air.alpha_total * weight
 
 
 class EventRecord(eqx.Module):

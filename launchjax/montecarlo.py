@@ -50,6 +50,7 @@ from launchjax import quaternion as quat
 from launchjax.dispersions import DispersionSet
 from launchjax.dynamics import FlightState, diagnostics
 from launchjax.environment import EllipsoidEarth, Environment
+from launchjax.events import IncidenceLimit
 from launchjax.guidance import AbstractGuidance
 from launchjax.launch_site import LaunchSite
 from launchjax.launch_vehicle import LaunchVehicle
@@ -89,16 +90,21 @@ class Limits:
         max_alpha: total angle of attack [rad], checked where q-bar >= alpha_qbar_floor.
         alpha_qbar_floor: q-bar [Pa] above which alpha_t is meaningful (on the pad and in
             near-vacuum alpha_t is ill-defined and harmless); also the floor of the
-            reported `max_alpha_rad`.
+            reported `max_alpha_rad`, which for launch vehicles covers powered flight only
+            (a spent stage has no control authority).
         max_qbar_alpha: q-bar alpha_t [Pa rad] (structural load indicator).
         ground_impact_fails: a ground impact marks the sample failed (None: when the
             model has a launch site, i.e. for launch vehicles).
+        stop_on_alpha: with max_alpha, end a flight when alpha_t exceeds it at q-bar
+            (`events.IncidenceLimit`) rather than flying the tumble out: a chunk runs as
+            long as its slowest sample, and a tumbling one is the slowest.
     """
 
     max_alpha: float | None = None
     alpha_qbar_floor: float = 5000.0
     max_qbar_alpha: float | None = None
     ground_impact_fails: bool | None = None
+    stop_on_alpha: bool = True
 
     def __post_init__(self):
         for name in ("max_alpha", "max_qbar_alpha"):
@@ -179,6 +185,13 @@ class FlightModel(eqx.Module):
         return vehicle, self.env, y0, events
 
 
+def _powered_phases(vehicle) -> tuple[int, ...] | None:
+    """The burn phases of a launch vehicle (where incidence is controlled); None: all."""
+    if isinstance(vehicle, LaunchVehicle):
+        return tuple(range(1, vehicle.n_phases, 2))
+    return None
+
+
 def _guidances(tree):
     is_guidance = lambda x: isinstance(x, AbstractGuidance)  # noqa: E731
     found = jax.tree.leaves(tree, is_leaf=is_guidance)
@@ -228,6 +241,9 @@ def flight_summary(traj, model: FlightModel, limits: Limits = Limits()) -> dict:
     k_q = jnp.argmin(jnp.abs(traj.ts - t_q))
     t_qa, qa = peak(traj.ts, ch["qbar_alpha_pa_rad"], valid)
     alpha_on = valid & (ch["qbar_pa"] >= limits.alpha_qbar_floor)
+    powered = _powered_phases(vehicle)
+    if powered is not None:  # incidence is controlled (and checked) in powered flight
+        alpha_on = alpha_on & jnp.isin(traj.phases, jnp.asarray(powered))
     max_alpha = jnp.max(jnp.where(alpha_on, ch["alpha_total_rad"], 0.0))
     max_gimbal = jnp.max(jnp.where(valid, ch["gimbal_delta_rad"], 0.0))
 
@@ -337,6 +353,9 @@ def _sample_status(traj, model, limits, max_alpha, max_qa):
     if impact_fails and "ground_impact" in traj.events:
         hit = traj.events["ground_impact"].occurred
         code = jnp.where((code == 0) & hit, SampleStatus.ground_impact, code)
+    if "loss_of_control" in traj.events:
+        lost = traj.events["loss_of_control"].occurred
+        code = jnp.where((code == 0) & lost, SampleStatus.excessive_alpha, code)
     if limits.max_alpha is not None:
         code = jnp.where(
             (code == 0) & (max_alpha > limits.max_alpha), SampleStatus.excessive_alpha, code
@@ -438,6 +457,11 @@ class MonteCarlo:
         """(summary dict, draws dict, histories dict) of sample `index` (traceable)."""
         dispersed, draws = self.dispersions.sample(model, self.seed, index)
         vehicle, env, y0, events = dispersed.build()
+        if self.limits.max_alpha is not None and self.limits.stop_on_alpha:
+            limit = IncidenceLimit(
+                self.limits.max_alpha, self.limits.alpha_qbar_floor, _powered_phases(vehicle)
+            )
+            events = events + (limit,)
         # A dispersed number that is NaN makes the start state NaN: `simulate` then flags the
         # flight `nonfinite` without integrating it.
         y0 = jax.tree.map(lambda a: jnp.where(_nan_in((vehicle, env, events)), jnp.nan, a), y0)

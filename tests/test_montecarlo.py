@@ -438,3 +438,24 @@ def test_flight_model_rebuilds_a_consistent_launch():
     assert float(mp.m_full) == pytest.approx(float(y0.m), rel=1e-15)
     assert float(mp.m_full - mp.m_empty) == pytest.approx(400e3, rel=1e-12)
     assert [e.name for e in events][0] == "tower_clear"
+
+
+def test_incidence_limit_condition_weights_alpha_by_dynamic_pressure_and_phase():
+    import types
+
+    from launchjax.events import IncidenceLimit
+
+    ev = IncidenceLimit(0.2, qbar_floor=5000.0, phases=(1, 3))
+
+    def cond(alpha, qbar, phase):
+        diag = types.SimpleNamespace(
+            air=types.SimpleNamespace(alpha_total=jnp.asarray(alpha), qbar=jnp.asarray(qbar)),
+            phase=jnp.asarray(phase),
+        )
+        return float(ev.condition(0.0, None, diag))
+
+    assert cond(0.5, 8000.0, 1) == pytest.approx(0.2 - 0.5)  # fires: alpha above the limit
+    assert cond(0.5, 2500.0, 3) == pytest.approx(0.2 - 0.25)  # half weight below the floor
+    assert cond(3.0, 0.0, 1) == pytest.approx(0.2)  # on the pad: never
+    assert cond(3.0, 8000.0, 2) == pytest.approx(0.2)  # coasting: not checked
+    assert ev.terminal and ev.direction is False and ev.name == "loss_of_control"
