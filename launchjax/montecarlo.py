@@ -312,7 +312,13 @@ def flight_summary(traj, model: FlightModel, limits: Limits = Limits()) -> dict:
         lat0, lon0 = ch["latitude_rad"][0], ch["longitude_rad"][0]
         # Impact sphere: the geocentric radius of the ellipsoid below the first point.
         radius = jnp.linalg.norm(env.shape.ecef(lat0, lon0, 0.0))
-        iip = orbit.impact_point(r_i, v_i, t_c, mu, radius, env)
+        grounded = (
+            traj.events["ground_impact"].occurred if "ground_impact" in traj.events else False
+        )
+        # A flight that ended on the ground sits on the impact sphere, where the conic's
+        # crossing is degenerate: its impact point is the event's (below), and the IIP is
+        # evaluated on a smaller sphere only to keep its derivatives finite.
+        iip = orbit.impact_point(r_i, v_i, t_c, mu, jnp.where(grounded, 0.5 * radius, radius), env)
         hits = occurred & iip["impacts"]
         t_imp, lat_imp, lon_imp = iip["time_s"], iip["latitude_rad"], iip["longitude_rad"]
         if "ground_impact" in traj.events:
@@ -456,6 +462,15 @@ class MonteCarlo:
     def sample(self, model: FlightModel, index):
         """(summary dict, draws dict, histories dict) of sample `index` (traceable)."""
         dispersed, draws = self.dispersions.sample(model, self.seed, index)
+        summary, hist = self.fly(dispersed)
+        return summary, draws, hist
+
+    def fly(self, dispersed: FlightModel, adjoint=None):
+        """(summary dict, histories dict) of one (already dispersed) model (traceable).
+
+        `adjoint`: diffrax adjoint for derivatives through the flight (default the
+        checkpointed reverse mode; `diffrax.ForwardMode()` for jvp/jacfwd).
+        """
         vehicle, env, y0, events = dispersed.build()
         if self.limits.max_alpha is not None and self.limits.stop_on_alpha:
             limit = IncidenceLimit(
@@ -465,6 +480,7 @@ class MonteCarlo:
         # A dispersed number that is NaN makes the start state NaN: `simulate` then flags the
         # flight `nonfinite` without integrating it.
         y0 = jax.tree.map(lambda a: jnp.where(_nan_in((vehicle, env, events)), jnp.nan, a), y0)
+        kwargs = {} if adjoint is None else {"adjoint": adjoint}
         traj = simulate(
             vehicle,
             env,
@@ -476,13 +492,14 @@ class MonteCarlo:
             solver=self.solver,
             tolerance=self.tolerance,
             max_steps=self.max_steps,
+            **kwargs,
         )
         summary = flight_summary(traj, dispersed, self.limits)
         hist = {}
         if self.history_channels:
             ch = channels(traj.ts, traj.ys, traj.diagnostics(), env)
             hist = {c: jnp.where(traj.valid, ch[c], jnp.nan) for c in self.history_channels}
-        return summary, draws, hist
+        return summary, hist
 
     def compiled(self, chunk: int):
         """The program for chunks of `chunk` samples, compiled once (and timed)."""

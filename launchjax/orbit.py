@@ -79,9 +79,11 @@ def impact_point(r_i, v_i, t, mu, radius, env) -> dict:
     e_s = jnp.where(impacts, e, 0.5)
     x_s = jnp.where(impacts, x, 0.0)
     # True anomaly of the state in [0, 2 pi), the impact's on the descending branch.
-    cos_nu0 = jnp.clip((p / r - 1.0) / e_s, -1.0, 1.0)
+    # Clipped just inside [-1, 1]: arccos' is then finite (no inf x 0 in gradients).
+    edge = 1.0 - 1e-15
+    cos_nu0 = jnp.clip((p / r - 1.0) / e_s, -edge, edge)
     nu0 = jnp.where(jnp.sum(r_i * v_i) >= 0, jnp.arccos(cos_nu0), 2 * jnp.pi - jnp.arccos(cos_nu0))
-    nu_i = 2 * jnp.pi - jnp.arccos(x_s)
+    nu_i = 2 * jnp.pi - jnp.arccos(jnp.clip(x_s, -edge, edge))
     big_e0 = jnp.mod(_eccentric_anomaly(nu0, e_s), 2 * jnp.pi)
     big_ei = jnp.mod(_eccentric_anomaly(nu_i, e_s), 2 * jnp.pi)
     m0 = big_e0 - e_s * jnp.sin(big_e0)

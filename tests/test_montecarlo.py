@@ -136,6 +136,10 @@ def test_a_failed_sample_leaves_the_others_unchanged_and_out_of_the_statistics(m
     assert res.failure_rate()["failures"] == N - len(good)
 
 
+class _Killed(Exception):
+    """Stands for the process being killed (SIGKILL leaves no chance to clean up either)."""
+
+
 def test_killed_run_resumes_to_identical_results_and_extends(mc, reference, tmp_path, monkeypatch):
     out = tmp_path / "run"
     from launchjax import montecarlo
@@ -145,12 +149,12 @@ def test_killed_run_resumes_to_identical_results_and_extends(mc, reference, tmp_
 
     def dying(self, *args):
         if calls["n"] == 2:
-            raise KeyboardInterrupt  # killed while the third chunk is being written
+            raise _Killed  # killed while the third chunk is being written
         calls["n"] += 1
         real(self, *args)
 
     monkeypatch.setattr(montecarlo._Store, "write", dying)
-    with pytest.raises(KeyboardInterrupt):
+    with pytest.raises(_Killed):
         mc.run(N, out, chunk=7, progress=False)
     monkeypatch.setattr(montecarlo._Store, "write", real)
     manifest = json.loads((out / "manifest.json").read_text())
