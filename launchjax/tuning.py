@@ -1,0 +1,376 @@
+"""Gradient-based tuning of model parameters through the 6DOF flight, with optax.
+
+A tuning problem is a `MonteCarlo` campaign (the nominal model, how a flight is flown and
+summarised, and optionally its dispersions), the tunable parameters (`Parameter`: a leaf path
+of the `FlightModel`, as for dispersions, with a reparametrisation for bounds), and a loss
+made of terms on the per-flight summary and time histories:
+
+    Target(outcome, target, scale)        ((y - target) / scale)^2
+    Limit(outcome, limit, scale, side)    softplus((y - limit) / scale)^2 (one-sided)
+    Minimize(outcome, scale)              y / scale  (e.g. propellant used, final mass < 0)
+    PathMax(channel, scale, sharpness)    (smooth max of the channel along the flight / scale)^2
+    PathIntegral(channel, scale)          mean over the flight of (channel / scale)^2
+
+Every term is dimensionless: `scale` carries the outcome's unit (documented with each
+column in `montecarlo.flight_summary`; channels in `Trajectory.channels`). Terms over the
+nominal flight, or robust ones over a batch of dispersed flights (`aggregate` = "mean",
+"mean_std" (mean + k std) or "cvar" (mean of the worst alpha fraction)).
+
+`Tuner.run` minimises with any optax optimiser (default Adam with an exponentially decaying
+learning rate), records loss, gradient norm, parameters and seconds per step, and stops with
+an error naming the step and the parameter when the loss or a gradient is not finite.
+Gradients are reverse mode through diffrax's checkpointed adjoint by default, or forward
+mode (`adjoint="forward"`: cheaper for a few parameters).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Sequence
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from launchjax.dispersions import resolve
+
+__all__ = [
+    "Parameter",
+    "Target",
+    "Limit",
+    "Minimize",
+    "PathMax",
+    "PathIntegral",
+    "Tuner",
+    "TuningError",
+]
+
+
+class TuningError(FloatingPointError):
+    """A non-finite loss or gradient; the message names the step and the parameter."""
+
+
+# --- parameters -----------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class Parameter:
+    """A tunable scalar leaf (``path`` into the `FlightModel`) and its reparametrisation.
+
+    The optimiser sees an unconstrained u (0 at the start value v0):
+      transform "linear":   v = v0 + scale u            (scale: the parameter's typical change)
+      transform "positive": v = v0 exp(u)               (stays > 0)
+      transform "bounded":  v = lo + (hi - lo) sigmoid(u + logit((v0 - lo) / (hi - lo)))
+    """
+
+    path: str
+    transform: str = "linear"
+    scale: float = 1.0
+    lo: float | None = None
+    hi: float | None = None
+
+    def check(self, model, where: str) -> float:
+        target = resolve(model, self.path, where)
+        if target.shape not in ((), (1,)) and target.elements is None:
+            raise ValueError(f"{where}: {self.path!r} is not a scalar (shape {target.shape})")
+        v0 = float(np.asarray(_get(model, target)))
+        if self.transform not in ("linear", "positive", "bounded"):
+            raise ValueError(
+                f"{where}: transform {self.transform!r} is not linear/positive/bounded"
+            )
+        if self.transform == "linear" and not (math.isfinite(self.scale) and self.scale > 0):
+            raise ValueError(f"{where}: scale = {self.scale} must be > 0")
+        if self.transform == "positive" and not v0 > 0:
+            raise ValueError(f"{where}: a positive parameter must start > 0, got {v0}")
+        if self.transform == "bounded":
+            if self.lo is None or self.hi is None or not self.lo < v0 < self.hi:
+                raise ValueError(
+                    f"{where}: bounded needs lo < start < hi, got lo={self.lo}, start={v0}, "
+                    f"hi={self.hi}"
+                )
+        return v0
+
+    def value(self, u, v0):
+        if self.transform == "linear":
+            return v0 + self.scale * u
+        if self.transform == "positive":
+            return v0 * jnp.exp(u)
+        s0 = (v0 - self.lo) / (self.hi - self.lo)
+        return self.lo + (self.hi - self.lo) * jax.nn.sigmoid(u + math.log(s0 / (1 - s0)))
+
+
+def _get(model, target):
+    leaf = target.getter(model)
+    return leaf if target.elements is None else leaf[target.elements]
+
+
+# --- loss terms -------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class Target:
+    """((outcome - target) / scale)^2 x weight."""
+
+    outcome: str
+    target: float
+    scale: float
+    weight: float = 1.0
+
+    def __call__(self, summary, hist):
+        return self.weight * ((summary[self.outcome] - self.target) / self.scale) ** 2
+
+
+@dataclasses.dataclass(frozen=True)
+class Limit:
+    """One-sided penalty: softplus((outcome - limit) / scale)^2 x weight (side "upper"), or
+    the mirror image for side "lower"; ~0 well inside the limit, quadratic beyond it."""
+
+    outcome: str
+    limit: float
+    scale: float
+    side: str = "upper"
+    weight: float = 1.0
+
+    def __call__(self, summary, hist):
+        excess = (summary[self.outcome] - self.limit) / self.scale
+        excess = excess if self.side == "upper" else -excess
+        return self.weight * jax.nn.softplus(excess) ** 2
+
+
+@dataclasses.dataclass(frozen=True)
+class Minimize:
+    """outcome / scale x weight (negative weight maximises)."""
+
+    outcome: str
+    scale: float
+    weight: float = 1.0
+
+    def __call__(self, summary, hist):
+        return self.weight * summary[self.outcome] / self.scale
+
+
+def _valid(hist, channel):
+    x = hist[channel]
+    ok = jnp.isfinite(x)
+    return jnp.where(ok, x, 0.0), ok
+
+
+@dataclasses.dataclass(frozen=True)
+class PathMax:
+    """(smooth max of a channel over the flight / scale)^2 x weight; the smooth max is
+    log-sum-exp with `sharpness` (>= the true max, by at most log(n) / sharpness)."""
+
+    channel: str
+    scale: float
+    sharpness: float = 20.0
+    weight: float = 1.0
+
+    def __call__(self, summary, hist):
+        x, ok = _valid(hist, self.channel)
+        z = jnp.where(ok, self.sharpness * x / self.scale, -jnp.inf)
+        return self.weight * (jax.scipy.special.logsumexp(z) / self.sharpness) ** 2
+
+
+@dataclasses.dataclass(frozen=True)
+class PathIntegral:
+    """Mean over the valid output times of (channel / scale)^2, x weight (e.g. control
+    effort with the gimbal angle)."""
+
+    channel: str
+    scale: float
+    weight: float = 1.0
+
+    def __call__(self, summary, hist):
+        x, ok = _valid(hist, self.channel)
+        return (
+            self.weight
+            * jnp.sum(jnp.where(ok, (x / self.scale) ** 2, 0.0))
+            / jnp.maximum(jnp.sum(ok), 1)
+        )
+
+
+# --- the tuner --------------------------------------------------------------------------
+
+
+class Tuner:
+    """Minimise a loss over parameters of a campaign's model (see the module docstring).
+
+    Args:
+        mc: the `MonteCarlo` campaign (its history_channels must hold the channels of the
+            path terms).
+        params: the `Parameter`s.
+        terms: the loss terms (summed).
+        samples: None for the nominal flight; or a number of dispersed samples per step
+            (robust tuning, sample indices `resample` per step or fixed).
+        aggregate: "mean", "mean_std" (mean + k std) or "cvar" (mean of the worst alpha).
+        adjoint: "reverse" (checkpointed, default) or "forward".
+    """
+
+    def __init__(
+        self,
+        mc,
+        params: Sequence[Parameter],
+        terms: Sequence,
+        *,
+        samples: int | None = None,
+        aggregate: str = "mean",
+        k: float = 1.0,
+        alpha: float = 0.1,
+        resample: bool = False,
+        adjoint: str = "reverse",
+    ):
+        if adjoint not in ("reverse", "forward"):
+            raise ValueError(f"adjoint must be 'reverse' or 'forward', got {adjoint!r}")
+        if aggregate not in ("mean", "mean_std", "cvar"):
+            raise ValueError(f"aggregate must be mean, mean_std or cvar, got {aggregate!r}")
+        if samples is not None and (not isinstance(samples, int) or samples < 2):
+            raise ValueError(f"samples must be an integer >= 2 (or None), got {samples!r}")
+        if not 0 < alpha <= 1:
+            raise ValueError(f"alpha must be in (0, 1], got {alpha}")
+        if not terms:
+            raise ValueError("terms must not be empty")
+        self.mc, self.params, self.terms = mc, tuple(params), tuple(terms)
+        self.v0 = [p.check(mc.model, f"params[{i}]") for i, p in enumerate(self.params)]
+        self._targets = [resolve(mc.model, p.path, p.path) for p in self.params]
+        for t in self.terms:
+            channel = getattr(t, "channel", None)
+            if channel is not None and channel not in mc.history_channels:
+                raise ValueError(
+                    f"{type(t).__name__}({channel!r}) needs {channel!r} in the campaign's "
+                    "history_channels"
+                )
+        self.samples, self.aggregate, self.k, self.alpha = samples, aggregate, k, alpha
+        self.resample, self.adjoint = resample, adjoint
+        self._grad = eqx.filter_jit(self._value_and_grad)
+        self._loss = eqx.filter_jit(self._loss_fn)
+
+    def model_at(self, u, model=None):
+        """The model with the parameters at the unconstrained values u."""
+        model = self.mc.model if model is None else model
+        for p, t, v0, ui in zip(self.params, self._targets, self.v0, u):
+            value = p.value(ui, v0)
+            model = eqx.tree_at(
+                t.getter,
+                model,
+                replace_fn=lambda leaf, t=t, value=value: (
+                    jnp.broadcast_to(value, jnp.shape(leaf)).astype(float)
+                    if t.elements is None
+                    else jnp.asarray(leaf, float).at[t.elements].set(value)
+                ),
+            )
+        return model
+
+    def values(self, u) -> dict[str, float]:
+        """path -> parameter value at u."""
+        return {p.path: float(p.value(ui, v0)) for p, v0, ui in zip(self.params, self.v0, u)}
+
+    def _flight_loss(self, model):
+        adjoint = diffrax.ForwardMode() if self.adjoint == "forward" else None
+        summary, hist = self.mc.fly(model, adjoint=adjoint)
+        return sum(t(summary, hist) for t in self.terms)
+
+    def _loss_fn(self, u, indices):
+        model = self.model_at(u)
+        if self.samples is None:
+            return self._flight_loss(model)
+        spec = self.mc.dispersions
+
+        def one(i):
+            return self._flight_loss(spec.sample(model, self.mc.seed, i)[0])
+
+        losses = jax.vmap(one)(indices)
+        if self.aggregate == "mean":
+            return jnp.mean(losses)
+        if self.aggregate == "mean_std":
+            return jnp.mean(losses) + self.k * jnp.std(losses)
+        worst = max(1, int(round(self.alpha * losses.shape[0])))
+        return jnp.mean(jax.lax.top_k(losses, worst)[0])
+
+    def _value_and_grad(self, u, indices):
+        if self.adjoint == "forward":
+            value = self._loss_fn(u, indices)
+            grad = jax.jacfwd(lambda u: self._loss_fn(u, indices))(u)
+            return value, grad
+        return jax.value_and_grad(self._loss_fn)(u, indices)
+
+    def _indices(self, step):
+        n = 1 if self.samples is None else self.samples
+        start = step * n if self.resample else 0
+        return jnp.arange(start, start + n, dtype=jnp.uint32)
+
+    def loss(self, u=None, step: int = 0) -> float:
+        u = jnp.zeros(len(self.params)) if u is None else jnp.asarray(u, dtype=float)
+        return float(self._loss(u, self._indices(step)))
+
+    def value_and_grad(self, u=None, step: int = 0):
+        """(loss, d loss / d u) at u (default the start)."""
+        u = jnp.zeros(len(self.params)) if u is None else jnp.asarray(u, dtype=float)
+        return self._grad(u, self._indices(step))
+
+    def run(self, steps: int = 100, optimizer=None, progress: bool = True) -> dict:
+        """Minimise for `steps` optimiser steps; returns the history and the tuned values.
+
+        Returns dict: values (path -> tuned value), u (unconstrained), history (list of
+        dicts: step, loss, grad_norm, values, seconds), model (the tuned FlightModel).
+        """
+        if not isinstance(steps, int) or steps < 1:
+            raise ValueError(f"steps must be a positive integer, got {steps!r}")
+        if optimizer is None:
+            optimizer = optax.adam(optax.exponential_decay(0.1, steps, 0.1))
+        u = jnp.zeros(len(self.params))
+        state = optimizer.init(u)
+        history = []
+        best = (np.inf, u)
+        for step in range(steps):
+            start = time.perf_counter()
+            try:
+                value, grad = self._grad(u, self._indices(step))
+                value, grad = float(value), np.asarray(grad)
+            except RuntimeError as err:  # a NaN met a checked solve (e.g. an event's adjoint)
+                value = float(self._loss(u, self._indices(step)))
+                if math.isfinite(value):
+                    raise TuningError(
+                        f"step {step}: the gradient w.r.t. {[p.path for p in self.params]} is "
+                        f"not finite at {self.values(u)} ({str(err).splitlines()[0]})"
+                    ) from err
+                grad = np.full(len(self.params), np.nan)
+            seconds = time.perf_counter() - start
+            if not math.isfinite(value):
+                raise TuningError(
+                    f"step {step}: the loss is {value} at {self.values(u)}; a flight failed or "
+                    "an outcome is undefined (e.g. an impact point of an orbit)"
+                )
+            bad = [p.path for p, g in zip(self.params, grad) if not np.isfinite(g)]
+            if bad:
+                raise TuningError(f"step {step}: the gradient w.r.t. {bad} is not finite")
+            history.append(
+                {
+                    "step": step,
+                    "loss": value,
+                    "grad_norm": float(np.linalg.norm(grad)),
+                    "values": self.values(u),
+                    "seconds": seconds,
+                }
+            )
+            if value < best[0]:
+                best = (value, u)
+            if progress:
+                print(f"tune step {step:4d}  loss {value:.6g}  |grad| {np.linalg.norm(grad):.3g}")
+            updates, state = optimizer.update(jnp.asarray(grad), state, u)
+            u = optax.apply_updates(u, updates)
+        final = float(self._loss(u, self._indices(steps)))
+        if final < best[0]:
+            best = (final, u)
+        return {
+            "values": self.values(best[1]),
+            "u": np.asarray(best[1]),
+            "loss": best[0],
+            "initial_loss": history[0]["loss"],
+            "history": history,
+            "model": self.model_at(best[1]),
+        }

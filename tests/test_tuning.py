@@ -1,0 +1,115 @@
+"""Gradient-based tuning through the flight: gradients vs finite differences, forward vs
+reverse mode, recovery of a known parameter, and the non-finite guard.
+
+The problem is small on purpose (a ballistic body, one compiled gradient program per mode):
+the drag coefficient and the launch speed that give a known impact range and peak dynamic
+pressure are recovered from a detuned start. The drag coefficient moves the impact event,
+so the gradients include the event time's dependence (implicit function theorem).
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import numpy as np
+import pytest
+from test_montecarlo import _model
+
+from launchjax.dispersions import DispersionSet
+from launchjax.montecarlo import MonteCarlo
+from launchjax.tuning import Limit, Parameter, PathMax, Target, Tuner, TuningError
+
+TRUE_CD = 0.3
+
+
+def _campaign(cd):
+    model = eqx.tree_at(lambda m: m.vehicle.aero.cd, _model(), np.asarray(cd))
+    return MonteCarlo(
+        model,
+        DispersionSet([]),
+        t1=60.0,
+        ts=np.linspace(0, 60, 61),
+        max_steps=512,
+        history_channels=["qbar_pa"],
+    )
+
+
+@pytest.fixture(scope="module")
+def truth():
+    mc = _campaign(TRUE_CD)
+    summary, hist = eqx.filter_jit(mc.fly)(mc.model)
+    return float(summary["impact_downrange_m"]), float(np.nanmax(np.asarray(hist["qbar_pa"])))
+
+
+def _terms(truth):
+    downrange, _ = truth
+    return [
+        Target("impact_downrange_m", downrange, scale=100.0),
+        # Inactive at the solution (the start's peak q is far below 1 MPa): must not bias it.
+        Limit("max_qbar_pa", 1e6, scale=1e3),
+        PathMax("qbar_pa", scale=1e5, weight=1e-6),
+    ]
+
+
+@pytest.fixture(scope="module")
+def tuner(truth):
+    mc = _campaign(0.45)
+    return Tuner(mc, [Parameter("vehicle.aero.cd", "positive")], _terms(truth))
+
+
+def test_gradient_matches_central_differences_over_a_step_sweep(tuner):
+    value, grad = tuner.value_and_grad()
+    g = float(grad[0])
+    errors = []
+    for h in (1e-2, 1e-3, 1e-4, 1e-5):
+        fd = (tuner.loss([h]) - tuner.loss([-h])) / (2 * h)
+        errors.append(abs(fd - g) / abs(g))
+    # V-shaped sweep: truncation at large steps, round-off at small ones; the best is tight.
+    assert min(errors) < 1e-5, errors
+    assert value == pytest.approx(tuner.loss(), rel=1e-12)
+
+
+def test_forward_and_reverse_mode_agree(tuner, truth):
+    forward = Tuner(tuner.mc, tuner.params, _terms(truth), adjoint="forward")
+    v_f, g_f = forward.value_and_grad([0.1])
+    v_r, g_r = tuner.value_and_grad([0.1])
+    assert float(v_f) == pytest.approx(float(v_r), rel=1e-12)
+    np.testing.assert_allclose(np.asarray(g_f), np.asarray(g_r), rtol=1e-9)
+
+
+def test_tuning_recovers_the_drag_coefficient(tuner):
+    out = tuner.run(steps=60, progress=False)
+    assert out["values"]["vehicle.aero.cd"] == pytest.approx(TRUE_CD, rel=1e-3)
+    assert out["loss"] < 1e-4 * out["initial_loss"]
+    hist = out["history"]
+    assert len(hist) == 60 and {"loss", "grad_norm", "values", "seconds"} <= set(hist[0])
+    assert float(out["model"].vehicle.aero.cd) == pytest.approx(out["values"]["vehicle.aero.cd"])
+
+
+def test_bounded_parameter_stays_in_its_bounds(tuner):
+    p = Parameter("vehicle.aero.cd", "bounded", lo=0.4, hi=0.5)
+    assert p.value(50.0, 0.45) <= 0.5 and p.value(-50.0, 0.45) >= 0.4
+    assert float(p.value(0.0, 0.45)) == pytest.approx(0.45, rel=1e-12)
+
+
+def test_non_finite_loss_stops_naming_the_step(tuner):
+    bad = Tuner(tuner.mc, tuner.params, [Target("impact_downrange_m", np.nan, 1.0)])
+    with pytest.raises(TuningError, match="step 0: the loss is nan"):
+        bad.run(steps=3, progress=False)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(params=[Parameter("vehicle.aero.cdd")]), "has no field 'cdd'"),
+        (dict(params=[Parameter("vehicle.aero.cd", "bounded", lo=0.5, hi=0.6)]), "lo < start"),
+        (dict(params=[Parameter("vehicle.aero.cd", "linear", scale=0.0)]), "scale = 0.0"),
+        (dict(terms=[PathMax("mach", 1.0)]), "history_channels"),
+        (dict(samples=1), "samples must be"),
+        (dict(aggregate="max"), "aggregate"),
+    ],
+)
+def test_bad_tuning_setups_are_rejected(tuner, kwargs, match):
+    args = dict(params=tuner.params, terms=tuner.terms) | kwargs
+    params, terms = args.pop("params"), args.pop("terms")
+    with pytest.raises(ValueError, match=match):
+        Tuner(tuner.mc, params, terms, **args)
