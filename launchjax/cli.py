@@ -4,6 +4,9 @@ launchjax run [SCENARIO] [-o OUT]    fly a built-in scenario (by name) or a TOML
 launchjax validate [-o OUT]          NESC check cases vs the reference simulations
 launchjax list                       the built-in scenarios
 launchjax montecarlo CONFIG -n N     dispersed flights of a campaign (built-in or TOML)
+launchjax tune CONFIG [-o OUT]       tune parameters by gradient (a campaign file with [tune])
+
+`run` and `montecarlo` take `--params FILE`: tuned values written by `tune`.
 """
 
 from __future__ import annotations
@@ -51,7 +54,9 @@ def cmd_run(args) -> int:
     path = _resolve(args.scenario or DEFAULT_SCENARIO)
     try:
         scenario = load_scenario(path)
-    except ScenarioError as err:
+        if args.params:
+            scenario = _with_parameters(scenario, args.params)
+    except (ScenarioError, ValueError) as err:
         print(f"launchjax run: {err}", file=sys.stderr)
         return 2
     out = pathlib.Path(args.output)
@@ -81,6 +86,66 @@ def cmd_run(args) -> int:
     return 0 if summary["status"] in ("ok", "event") else 1
 
 
+def _with_parameters(scenario, params_file):
+    """The scenario with tuned values (`launchjax tune` output) applied and rebuilt."""
+    import dataclasses
+
+    from launchjax.montecarlo import FlightModel
+    from launchjax.tuning import apply_parameters, load_parameters
+
+    model = apply_parameters(FlightModel.from_scenario(scenario), load_parameters(params_file))
+    vehicle, env, y0, events = model.build()
+    return dataclasses.replace(scenario, vehicle=vehicle, env=env, y0=y0, events=events)
+
+
+def cmd_tune(args) -> int:
+    from launchjax.scenario import ScenarioError
+    from launchjax.tuning import TuningError, save_parameters
+    from launchjax.tuning_config import load_tuning
+
+    try:
+        tuner, options = load_tuning(args.config)
+    except ScenarioError as err:
+        print(f"launchjax tune: {err}", file=sys.stderr)
+        return 2
+    out = pathlib.Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    try:
+        result = tuner.run(options["steps"], options["optimizer"], progress=not args.quiet)
+    except TuningError as err:
+        print(f"launchjax tune: {err}", file=sys.stderr)
+        return 1
+    elapsed = time.perf_counter() - start
+    history = result["history"]
+    grad_s = sorted(h["seconds"] for h in history[1:]) or [history[0]["seconds"]]
+    save_parameters(
+        out / "params.json",
+        result["values"],
+        loss=result["loss"],
+        initial_loss=result["initial_loss"],
+        steps=options["steps"],
+        source=str(args.config),
+    )
+    with open(out / "history.csv", "w") as f:
+        names = list(history[0]["values"])
+        f.write("step,loss,grad_norm,seconds," + ",".join(names) + "\n")
+        for h in history:
+            vals = ",".join(f"{h['values'][n]:.12g}" for n in names)
+            f.write(
+                f"{h['step']},{h['loss']:.12g},{h['grad_norm']:.6g},{h['seconds']:.4f},{vals}\n"
+            )
+    print(f"loss          {result['initial_loss']:.6g} -> {result['loss']:.6g}")
+    for name, value in result["values"].items():
+        print(f"parameter     {name} = {value:.9g}")
+    print(
+        f"run time      {elapsed:.1f} s ({history[0]['seconds']:.1f} s first step, compilation "
+        f"included; then {grad_s[len(grad_s) // 2] * 1e3:.1f} ms per gradient, median)"
+    )
+    print(f"wrote         {out / 'params.json'}\n              {out / 'history.csv'}")
+    return 0
+
+
 def cmd_list(args) -> int:
     from launchjax.scenario import load_scenario
 
@@ -103,7 +168,12 @@ def cmd_montecarlo(args) -> int:
     overrides = {} if args.seed is None else {"seed": args.seed}
     try:
         mc = load_campaign(args.config, **overrides)
-    except ScenarioError as err:
+        if args.params:
+            from launchjax.tuning import apply_parameters, load_parameters
+
+            mc.model = apply_parameters(mc.model, load_parameters(args.params))
+            mc.config["parameters"] = load_parameters(args.params)
+    except (ScenarioError, ValueError) as err:
         known = ", ".join(sorted(builtin_campaigns()))
         print(f"launchjax montecarlo: {err} (built-in campaigns: {known})", file=sys.stderr)
         return 2
@@ -150,6 +220,7 @@ def main(argv=None) -> int:
     )
     run.add_argument("-o", "--output", default="out", help="output directory (default out/)")
     run.add_argument("--no-plots", action="store_true", help="skip the plots")
+    run.add_argument("--params", default=None, help="tuned parameters (launchjax tune output)")
     run.set_defaults(func=cmd_run)
     val = sub.add_parser("validate", help="run the NESC check cases against the references")
     val.add_argument("-o", "--output", default="out/validate", help="output directory")
@@ -167,7 +238,13 @@ def main(argv=None) -> int:
     mc.add_argument("--resume", action="store_true", help="continue the run in the directory")
     mc.add_argument("--no-plots", action="store_true", help="skip the plots")
     mc.add_argument("--quiet", action="store_true", help="no progress bar")
+    mc.add_argument("--params", default=None, help="tuned parameters (launchjax tune output)")
     mc.set_defaults(func=cmd_montecarlo)
+    tune = sub.add_parser("tune", help="tune parameters by gradient (a file with [tune])")
+    tune.add_argument("config", help="campaign TOML file with a [tune] table")
+    tune.add_argument("-o", "--output", default="out/tune", help="output directory")
+    tune.add_argument("--quiet", action="store_true", help="no per-step lines")
+    tune.set_defaults(func=cmd_tune)
     args = parser.parse_args(argv)
     return args.func(args)
 

@@ -47,7 +47,7 @@ from launchjax.simulate import Tolerance
 
 __all__ = ["builtin_campaigns", "load_campaign", "parse_dispersions"]
 
-_CAMPAIGN_KEYS = {"scenario", "montecarlo", "dispersion", "correlation"}
+_CAMPAIGN_KEYS = {"scenario", "montecarlo", "dispersion", "correlation", "tune"}
 
 
 def builtin_campaigns() -> dict[str, pathlib.Path]:

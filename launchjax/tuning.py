@@ -48,6 +48,9 @@ __all__ = [
     "PathIntegral",
     "Tuner",
     "TuningError",
+    "apply_parameters",
+    "save_parameters",
+    "load_parameters",
 ]
 
 
@@ -374,3 +377,51 @@ class Tuner:
             "history": history,
             "model": self.model_at(best[1]),
         }
+
+
+# --- tuned-parameter files --------------------------------------------------------------
+
+PARAMS_FORMAT = "launchjax-parameters/1"
+
+
+def apply_parameters(model, values: dict):
+    """The `FlightModel` with each path set to its value (scalars; see `Parameter`)."""
+    for k, (path, value) in enumerate(values.items()):
+        target = resolve(model, path, f"parameters[{k}]")
+        v = jnp.asarray(float(value))
+        model = eqx.tree_at(
+            target.getter,
+            model,
+            replace_fn=lambda leaf, t=target, v=v: (
+                jnp.broadcast_to(v, jnp.shape(leaf)).astype(float)
+                if t.elements is None
+                else jnp.asarray(leaf, float).at[t.elements].set(v)
+            ),
+        )
+    return model
+
+
+def save_parameters(path, values: dict, **info) -> None:
+    """Write tuned values (path -> value) as JSON, with free-form `info` (loss, source)."""
+    import json
+    import pathlib
+
+    doc = {"format": PARAMS_FORMAT, "parameters": {k: float(v) for k, v in values.items()}}
+    doc |= info
+    pathlib.Path(path).write_text(json.dumps(doc, indent=1, default=float) + "\n")
+
+
+def load_parameters(path) -> dict[str, float]:
+    """Read a file written by `save_parameters` (or `launchjax tune`): path -> value."""
+    import json
+    import pathlib
+
+    doc = json.loads(pathlib.Path(path).read_text())
+    if doc.get("format") != PARAMS_FORMAT or not isinstance(doc.get("parameters"), dict):
+        raise ValueError(f"{path}: not a launchjax parameter file (format {PARAMS_FORMAT})")
+    out = {}
+    for k, v in doc["parameters"].items():
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise ValueError(f"{path}: parameter {k!r} = {v!r} must be a finite number")
+        out[k] = float(v)
+    return out

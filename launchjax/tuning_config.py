@@ -1,0 +1,108 @@
+"""Tuning files: a campaign file (see `montecarlo_config`) with a [tune] table.
+
+    scenario = "falcon9_ft"            # or a scenario file with the tables below added
+    [tune]        steps = 100, learning_rate = 0.05 (Adam, decaying 10x over the run),
+                  samples = 0 (nominal flight; >= 2: robust over that many dispersed samples
+                  of the campaign), aggregate = "mean" | "mean_std" | "cvar", k = 1,
+                  alpha = 0.1, resample = false, adjoint = "reverse" | "forward"
+    [[tune.parameter]]  path, transform = "linear" | "positive" | "bounded", scale, lo, hi
+    [[tune.term]]       type = "target" (outcome, target, scale) | "limit" (outcome, limit,
+                        scale, side = "upper" | "lower") | "minimize" (outcome, scale) |
+                        "path_max" (channel, scale, sharpness) | "path_integral" (channel,
+                        scale); weight = 1
+
+Outcome names are the per-sample summary columns (`montecarlo.flight_summary`); channels
+those of `Trajectory.channels` (added to the campaign's histories as needed).
+"""
+
+from __future__ import annotations
+
+import pathlib
+import tomllib
+
+import optax
+
+from launchjax._toml import ScenarioError, Table
+from launchjax.tuning import Limit, Minimize, Parameter, PathIntegral, PathMax, Target, Tuner
+
+__all__ = ["load_tuning"]
+
+
+def _term(t: Table):
+    kind = t.choice("type", {"target", "limit", "minimize", "path_max", "path_integral"})
+    weight = t.get("weight", 1.0)
+    scale = t.get("scale", lo=0, strict_lo=True)
+    if kind in ("path_max", "path_integral"):
+        channel = t.text("channel")
+        if kind == "path_max":
+            return PathMax(channel, scale, t.get("sharpness", 20.0, lo=0, strict_lo=True), weight)
+        return PathIntegral(channel, scale, weight)
+    outcome = t.text("outcome")
+    if kind == "target":
+        return Target(outcome, t.get("target"), scale, weight)
+    if kind == "limit":
+        side = t.choice("side", {"upper", "lower"}, "upper")
+        return Limit(outcome, t.get("limit"), scale, side, weight)
+    return Minimize(outcome, scale, weight)
+
+
+def load_tuning(config) -> tuple[Tuner, dict]:
+    """(Tuner, run options: steps and optimizer) from a tuning file."""
+    from launchjax.montecarlo_config import load_campaign
+
+    path = pathlib.Path(config)
+    if not path.exists():
+        raise ScenarioError(f"no tuning file {config!r}")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as err:
+        raise ScenarioError(f"{path}: not valid TOML: {err}") from err
+    try:
+        tune = Table(data.get("tune", {}), "tune")
+        params = []
+        for p in tune.tables("parameter"):
+            params.append(
+                Parameter(
+                    p.text("path"),
+                    p.choice("transform", {"linear", "positive", "bounded"}, "linear"),
+                    p.get("scale", 1.0, lo=0, strict_lo=True),
+                    p.get("lo", None),
+                    p.get("hi", None),
+                )
+            )
+            p.done()
+        terms = []
+        for t in tune.tables("term"):
+            terms.append(_term(t))
+            t.done()
+        if not params or not terms:
+            raise ScenarioError("tune: give at least one [[tune.parameter]] and one [[tune.term]]")
+        steps = int(tune.get("steps", 100, lo=1))
+        rate = tune.get("learning_rate", 0.05, lo=0, strict_lo=True)
+        samples = int(tune.get("samples", 0, lo=0))
+        options = dict(
+            samples=None if samples == 0 else samples,
+            aggregate=tune.choice("aggregate", {"mean", "mean_std", "cvar"}, "mean"),
+            k=tune.get("k", 1.0),
+            alpha=tune.get("alpha", 0.1, lo=0, strict_lo=True, hi=1),
+            adjoint=tune.choice("adjoint", {"reverse", "forward"}, "reverse"),
+        )
+        tune.used.add("resample")
+        resample = tune.data.get("resample", False)
+        if not isinstance(resample, bool):
+            raise ScenarioError("tune.resample must be true or false")
+        tune.done()
+        channels = sorted({t.channel for t in terms if hasattr(t, "channel")})
+        mc = load_campaign(path)
+        if channels:
+            mc = load_campaign(
+                path, history_channels=sorted(set(mc.history_channels) | set(channels))
+            )
+        try:
+            tuner = Tuner(mc, params, terms, resample=resample, **options)
+        except ValueError as err:
+            raise ScenarioError(str(err)) from err
+    except ScenarioError as err:
+        raise ScenarioError(f"{path}: {err}") from err
+    optimizer = optax.adam(optax.exponential_decay(rate, steps, 0.1))
+    return tuner, {"steps": steps, "optimizer": optimizer}

@@ -1,0 +1,86 @@
+"""`launchjax tune` and tuned-parameter files: tune, save, fly the tuned scenario.
+
+NESC case 06 (a sphere with drag dropped from 9.1 km): the drag coefficient is tuned so that
+the altitude at 30 s is 5100 m; `launchjax run --params` then flies the tuned scenario and
+its summary must show that altitude. Parameter files and [tune] tables are validated.
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from launchjax import cli
+from launchjax.scenario import ScenarioError
+from launchjax.tuning import load_parameters, save_parameters
+from launchjax.tuning_config import load_tuning
+
+TUNE = """scenario = "nesc_06"
+[tune]
+steps = 40
+learning_rate = 0.1
+[[tune.parameter]]
+path = "vehicle.aero.cd"
+transform = "positive"
+[[tune.term]]
+type = "target"
+outcome = "final_altitude_m"
+target = 5100.0
+scale = 10.0
+"""
+
+
+@pytest.mark.slow  # compiles the reverse-mode gradient and the tuned flight (~1 min)
+def test_tune_writes_parameters_that_run_flies(tmp_path, capsys):
+    config = tmp_path / "tune.toml"
+    config.write_text(TUNE)
+    out = tmp_path / "tuned"
+    assert cli.main(["tune", str(config), "-o", str(out), "--quiet"]) == 0
+    text = capsys.readouterr().out
+    assert "parameter     vehicle.aero.cd" in text and "per gradient" in text
+    values = load_parameters(out / "params.json")
+    assert set(values) == {"vehicle.aero.cd"} and values["vehicle.aero.cd"] > 0.1
+    assert (out / "history.csv").read_text().count("\n") == 41
+    run_out = tmp_path / "run"
+    argv = [
+        "run",
+        "nesc_06",
+        "-o",
+        str(run_out),
+        "--no-plots",
+        "--params",
+        str(out / "params.json"),
+    ]
+    assert cli.main(argv) == 0
+    summary = json.loads((run_out / "nesc_06.json").read_text())
+    assert summary["final"]["altitude_m"] == pytest.approx(5100.0, abs=0.5)
+
+
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        (('transform = "positive"', 'transform = "log"'), "transform = 'log'"),
+        (('outcome = "final_altitude_m"', "outcome = 3"), "outcome must be a string"),
+        (('path = "vehicle.aero.cd"', 'path = "vehicle.aero.cx"'), "has no field 'cx'"),
+        (("steps = 40", "steps = 0"), "tune.steps = 0"),
+        (("scale = 10.0", "scale = -1.0"), "scale = -1.0"),
+    ],
+)
+def test_bad_tuning_files_name_the_key(tmp_path, change, match):
+    config = tmp_path / "tune.toml"
+    config.write_text(TUNE.replace(*change))
+    with pytest.raises(ScenarioError, match=match):
+        load_tuning(config)
+
+
+def test_parameter_files_are_validated(tmp_path):
+    path = tmp_path / "p.json"
+    save_parameters(path, {"vehicle.aero.cd": 0.2}, loss=1.0)
+    assert load_parameters(path) == {"vehicle.aero.cd": 0.2}
+    path.write_text(json.dumps({"format": "other", "parameters": {}}))
+    with pytest.raises(ValueError, match="not a launchjax parameter file"):
+        load_parameters(path)
+    path.write_text(json.dumps({"format": "launchjax-parameters/1", "parameters": {"a": "x"}}))
+    with pytest.raises(ValueError, match="must be a finite number"):
+        load_parameters(path)
