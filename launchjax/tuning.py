@@ -366,7 +366,7 @@ class Tuner:
                 print(f"tune step {step:4d}  loss {value:.6g}  |grad| {np.linalg.norm(grad):.3g}")
             updates, state = optimizer.update(jnp.asarray(grad), state, u)
             u = optax.apply_updates(u, updates)
-        final = float(self._loss(u, self._indices(steps)))
+        final = float(self._grad(u, self._indices(steps))[0])  # the compiled program
         if final < best[0]:
             best = (final, u)
         return {
