@@ -84,3 +84,20 @@ def test_parameter_files_are_validated(tmp_path):
     path.write_text(json.dumps({"format": "launchjax-parameters/1", "parameters": {"a": "x"}}))
     with pytest.raises(ValueError, match="must be a finite number"):
         load_parameters(path)
+
+
+def test_builtin_falcon9_tuning_file_parses():
+    import importlib.resources
+
+    path = importlib.resources.files("launchjax") / "data" / "tuning" / "falcon9_ft_crosswind.toml"
+    tuner, options = load_tuning(str(path))
+    assert [p.path for p in tuner.params] == [
+        "vehicle.command.guidance.kick_angle",
+        "vehicle.command.guidance.kick_time",
+        "vehicle.command.omega_n.values[0]",
+        "vehicle.command.omega_n.values[1]",
+    ]
+    assert options["steps"] == 100
+    assert "gimbal_delta_rad" in tuner.mc.history_channels  # added for the path term
+    assert tuner.v0[0] == pytest.approx(3.0 * 3.141592653589793 / 180.0)
+    assert float(tuner.mc.model.env.wind.v_ned[0]) == -25.0
