@@ -24,7 +24,12 @@ DEFAULT_SCENARIO = "falcon9_ft"
 
 def builtin_scenarios() -> dict[str, pathlib.Path]:
     """Built-in scenario name -> path of its TOML file."""
-    root = importlib.resources.files("launchjax") / "data" / "scenarios"
+    return builtin_files("scenarios")
+
+
+def builtin_files(folder: str) -> dict[str, pathlib.Path]:
+    """Name -> path of the TOML files in launchjax/data/<folder>."""
+    root = importlib.resources.files("launchjax") / "data" / folder
     return {
         p.name[: -len(".toml")]: pathlib.Path(str(p))
         for p in root.iterdir()

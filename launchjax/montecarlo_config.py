@@ -22,7 +22,6 @@ Built-in campaigns live in ``launchjax/data/montecarlo/`` (`builtin_campaigns`).
 
 from __future__ import annotations
 
-import importlib.resources
 import math
 import pathlib
 import tomllib
@@ -52,12 +51,9 @@ _CAMPAIGN_KEYS = {"scenario", "montecarlo", "dispersion", "correlation", "tune"}
 
 def builtin_campaigns() -> dict[str, pathlib.Path]:
     """Built-in campaign name -> path of its TOML file."""
-    root = importlib.resources.files("launchjax") / "data" / "montecarlo"
-    return {
-        p.name[: -len(".toml")]: pathlib.Path(str(p))
-        for p in root.iterdir()
-        if p.name.endswith(".toml")
-    }
+    from launchjax.cli import builtin_files
+
+    return builtin_files("montecarlo")
 
 
 def _distribution(t: Table):

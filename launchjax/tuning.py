@@ -256,16 +256,7 @@ class Tuner:
         """The model with the parameters at the unconstrained values u."""
         model = self.mc.model if model is None else model
         for p, t, v0, ui in zip(self.params, self._targets, self.v0, u):
-            value = p.value(ui, v0)
-            model = eqx.tree_at(
-                t.getter,
-                model,
-                replace_fn=lambda leaf, t=t, value=value: (
-                    jnp.broadcast_to(value, jnp.shape(leaf)).astype(float)
-                    if t.elements is None
-                    else jnp.asarray(leaf, float).at[t.elements].set(value)
-                ),
-            )
+            model = _set(model, t, p.value(ui, v0))
         return model
 
     def values(self, u) -> dict[str, float]:
@@ -384,20 +375,23 @@ class Tuner:
 PARAMS_FORMAT = "launchjax-parameters/1"
 
 
+def _set(model, target, value):
+    """The model with the leaf (or element) of a resolved path set to a scalar value."""
+    return eqx.tree_at(
+        target.getter,
+        model,
+        replace_fn=lambda leaf: (
+            jnp.broadcast_to(value, jnp.shape(leaf)).astype(float)
+            if target.elements is None
+            else jnp.asarray(leaf, float).at[target.elements].set(value)
+        ),
+    )
+
+
 def apply_parameters(model, values: dict):
     """The `FlightModel` with each path set to its value (scalars; see `Parameter`)."""
     for k, (path, value) in enumerate(values.items()):
-        target = resolve(model, path, f"parameters[{k}]")
-        v = jnp.asarray(float(value))
-        model = eqx.tree_at(
-            target.getter,
-            model,
-            replace_fn=lambda leaf, t=target, v=v: (
-                jnp.broadcast_to(v, jnp.shape(leaf)).astype(float)
-                if t.elements is None
-                else jnp.asarray(leaf, float).at[t.elements].set(v)
-            ),
-        )
+        model = _set(model, resolve(model, path, f"parameters[{k}]"), jnp.asarray(float(value)))
     return model
 
 
