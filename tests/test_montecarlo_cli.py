@@ -1,8 +1,8 @@
 """Monte Carlo campaign files and `launchjax montecarlo`: parsing, errors, one real campaign.
 
-The built-in falcon9_ft campaign is parsed and checked without flying; the CLI test flies
-six dispersed Falcon 9 ascents (one compilation, ~1 min) and checks the files, the statistics
-and that a re-run with --resume has nothing left to do.
+The built-in falcon9_ft campaign is parsed and checked without flying (the notebook test
+flies it); the CLI test flies a small campaign over NESC case 06 and checks the files, the
+statistics, the plots and that a re-run with --resume has nothing left to do.
 """
 
 from __future__ import annotations
@@ -125,29 +125,31 @@ def test_unknown_campaign_is_a_clear_error(capsys):
     assert "built-in campaigns: falcon9_ft" in capsys.readouterr().err
 
 
-@pytest.mark.slow  # compiles the batched closed-loop Falcon 9 ascent (~1 min)
-def test_cli_flies_the_falcon9_campaign_and_resumes(tmp_path, capsys):
+@pytest.mark.slow  # compiles a batched flight (~20 s); the Falcon 9 campaign runs in the notebook
+def test_cli_flies_a_campaign_and_resumes(tmp_path, capsys):
+    config = _campaign(
+        tmp_path,
+        '[montecarlo]\nhistory_channels = ["altitude_m"]\nhistory_samples = 2\n'
+        '[[dispersion]]\nname = "cd"\npath = "vehicle.aero.cd"\ndistribution = "normal"\n'
+        'sigma = 0.05\nmode = "relative"\n',
+    )
     out = tmp_path / "mc"
-    argv = ["montecarlo", "falcon9_ft", "-n", "6", "--chunk", "3", "-o", str(out), "--quiet"]
-    assert cli.main(argv + ["--no-plots"]) == 0
+    argv = ["montecarlo", config, "-n", "6", "--chunk", "3", "-o", str(out), "--quiet"]
+    assert cli.main(argv) == 0
     text = capsys.readouterr().out
     assert "samples       6" in text and "max_qbar_pa" in text
     table = pd.read_parquet(out / "samples")
-    assert sorted(table["index"]) == list(range(6))
-    ok = table["status"] == 0
-    assert ok.sum() >= 4  # typical dispersions: the rare failures are engine-outs and gusts
-    good = table[ok]
-    # Burnout near 162 s (mass flow and propellant dispersed by < 1 %), max-Q tens of kPa,
-    # a sub-orbital flight with an impact point hundreds of km downrange.
-    assert np.all(np.abs(good["cutoff_time_s"] - 162.0) < 5.0)
-    assert np.all((good["max_qbar_pa"] > 20e3) & (good["max_qbar_pa"] < 60e3))
-    assert np.all(good["impact_downrange_m"] > 200e3)
+    assert sorted(table["index"]) == list(range(6)) and (table["status"] == 0).all()
+    # NESC 06 falls for 30 s: more drag, higher at the end.
+    r = np.corrcoef(table["disp.cd"], table["final_altitude_m"])[0, 1]
+    assert r > 0.99
     stats = json.loads((out / "statistics.json").read_text())
-    assert stats["n"] == 6 and "cutoff_altitude_m" in stats["outcomes"]
-    assert stats["samples_needed_for_0.99865_at_90"] >= 1705
+    assert stats["n"] == 6 and stats["samples_needed_for_0.99865_at_90"] == 1705
     manifest = json.loads((out / "manifest.json").read_text())
     assert sorted(manifest["chunks"]) == ["0", "1"]
     assert tomllib.loads(next(iter(manifest["config"]["config"]["sources"].values())))
+    assert (out / "histories" / "chunk-000000.nc").exists()
+    assert any(p.suffix == ".png" for p in (out / "plots").iterdir())
     # Everything is done: a resumed run computes nothing and compiles nothing.
     assert cli.main(argv + ["--resume", "--no-plots"]) == 0
     assert "nothing left to compute" in capsys.readouterr().out

@@ -8,6 +8,8 @@ differences of the same flight, and the linear standard deviations and correlati
 
 from __future__ import annotations
 
+import equinox as eqx
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from test_montecarlo import _model
@@ -48,10 +50,14 @@ def test_jacobian_matches_central_differences(campaign):
     x0 = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
     names = ("cd", "mass", "v_up", "v")
 
-    def f(x):
+    @eqx.filter_jit
+    def fly(model, x):
         draws = dict(zip(names[:3], x[:3])) | {"v": x[3:]}
-        summary, _ = mc.fly(SPEC.apply(mc.model, {k: np.asarray(v) for k, v in draws.items()}))
-        return np.array([float(summary[o]) for o in OUTCOMES])
+        summary, _ = mc.fly(SPEC.apply(model, draws))
+        return jnp.stack([summary[o] for o in OUTCOMES])
+
+    def f(x):
+        return np.asarray(fly(mc.model, jnp.asarray(x)))
 
     np.testing.assert_allclose(np.asarray(lin.nominal), f(x0), rtol=1e-12)
     jac = np.asarray(lin.jacobian)

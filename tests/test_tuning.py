@@ -60,12 +60,16 @@ def test_gradient_matches_central_differences_over_a_step_sweep(tuner):
     value, grad = tuner.value_and_grad()
     g = float(grad[0])
     errors = []
+
+    def loss(u):  # the value of the compiled gradient program (no second compilation)
+        return float(tuner.value_and_grad(u)[0])
+
     for h in (1e-2, 1e-3, 1e-4, 1e-5):
-        fd = (tuner.loss([h]) - tuner.loss([-h])) / (2 * h)
+        fd = (loss([h]) - loss([-h])) / (2 * h)
         errors.append(abs(fd - g) / abs(g))
     # V-shaped sweep: truncation at large steps, round-off at small ones; the best is tight.
     assert min(errors) < 1e-5, errors
-    assert value == pytest.approx(tuner.loss(), rel=1e-12)
+    assert float(value) == pytest.approx(loss([0.0]), rel=1e-15)
 
 
 def test_forward_and_reverse_mode_agree(tuner, truth):
@@ -92,9 +96,12 @@ def test_bounded_parameter_stays_in_its_bounds(tuner):
 
 
 def test_non_finite_loss_stops_naming_the_step(tuner):
-    bad = Tuner(tuner.mc, tuner.params, [Target("impact_downrange_m", np.nan, 1.0)])
-    with pytest.raises(TuningError, match="step 0: the loss is nan"):
-        bad.run(steps=3, progress=False)
+    """A step that drives the drag coefficient to infinity (the gradient scaled by 1e300,
+    uphill) makes the flight, hence the loss, non-finite: the loop stops at step 1."""
+    import optax
+
+    with pytest.raises(TuningError, match=r"step 1: the (loss|gradient)"):
+        tuner.run(steps=3, optimizer=optax.scale(1e300), progress=False)
 
 
 @pytest.mark.parametrize(
