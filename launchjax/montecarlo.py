@@ -227,7 +227,7 @@ def _cutoff_event(vehicle, events) -> str | None:
     return None
 
 
-def flight_summary(traj, model: FlightModel, limits: Limits = Limits()) -> dict:
+def flight_summary(traj, model: FlightModel, limits: Limits = Limits(), ch=None) -> dict:
     """Per-flight scalars (traceable; vmap it): status, peaks, cut-off state, orbit, IIP.
 
     Peaks are over the valid output times, refined by `trajectory.peak`. The cut-off is the
@@ -235,7 +235,8 @@ def flight_summary(traj, model: FlightModel, limits: Limits = Limits()) -> dict:
     of the flight; quantities that do not apply are NaN (e.g. the impact point of an orbit).
     """
     vehicle, env = traj.vehicle, traj.env
-    ch = channels(traj.ts, traj.ys, traj.diagnostics(), env)
+    if ch is None:  # `Trajectory.channels` at the output times, if the caller has them
+        ch = channels(traj.ts, traj.ys, traj.diagnostics(), env)
     valid = traj.valid
     t_q, q = peak(traj.ts, ch["qbar_pa"], valid)
     k_q = jnp.argmin(jnp.abs(traj.ts - t_q))
@@ -494,11 +495,9 @@ class MonteCarlo:
             max_steps=self.max_steps,
             **kwargs,
         )
-        summary = flight_summary(traj, dispersed, self.limits)
-        hist = {}
-        if self.history_channels:
-            ch = channels(traj.ts, traj.ys, traj.diagnostics(), env)
-            hist = {c: jnp.where(traj.valid, ch[c], jnp.nan) for c in self.history_channels}
+        ch = channels(traj.ts, traj.ys, traj.diagnostics(), env)
+        summary = flight_summary(traj, dispersed, self.limits, ch)
+        hist = {c: jnp.where(traj.valid, ch[c], jnp.nan) for c in self.history_channels}
         return summary, hist
 
     def compiled(self, chunk: int):

@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from launchjax import stats
+from launchjax.constants import WGS84_A
 
 __all__ = ["report", "format_report", "KEY_COLUMNS"]
 
@@ -40,8 +41,6 @@ KEY_COLUMNS = (
     "impact_downrange_m",
 )
 
-_EARTH_RADIUS = 6378137.0
-
 
 def _ellipse_dict(e) -> dict:
     return {
@@ -64,8 +63,8 @@ def impact_offsets(table, ok) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     if mask.sum() < 3:
         return np.zeros(len(lat)), np.zeros(len(lat)), mask
     lat0, lon0 = np.mean(lat[mask]), np.mean(lon[mask])
-    east = np.where(mask, _EARTH_RADIUS * np.cos(lat0) * (lon - lon0), 0.0)
-    north = np.where(mask, _EARTH_RADIUS * (lat - lat0), 0.0)
+    east = np.where(mask, WGS84_A * np.cos(lat0) * (lon - lon0), 0.0)
+    north = np.where(mask, WGS84_A * (lat - lat0), 0.0)
     return east, north, mask
 
 

@@ -77,7 +77,8 @@ class Parameter:
     lo: float | None = None
     hi: float | None = None
 
-    def check(self, model, where: str) -> float:
+    def check(self, model, where: str):
+        """(start value, resolved target) of the parameter in `model`; raises if unusable."""
         target = resolve(model, self.path, where)
         if target.shape not in ((), (1,)) and target.elements is None:
             raise ValueError(f"{where}: {self.path!r} is not a scalar (shape {target.shape})")
@@ -96,7 +97,7 @@ class Parameter:
                     f"{where}: bounded needs lo < start < hi, got lo={self.lo}, start={v0}, "
                     f"hi={self.hi}"
                 )
-        return v0
+        return v0, target
 
     def value(self, u, v0):
         if self.transform == "linear":
@@ -238,8 +239,9 @@ class Tuner:
         if not terms:
             raise ValueError("terms must not be empty")
         self.mc, self.params, self.terms = mc, tuple(params), tuple(terms)
-        self.v0 = [p.check(mc.model, f"params[{i}]") for i, p in enumerate(self.params)]
-        self._targets = [resolve(mc.model, p.path, p.path) for p in self.params]
+        checked = [p.check(mc.model, f"params[{i}]") for i, p in enumerate(self.params)]
+        self.v0 = [v0 for v0, _ in checked]
+        self._targets = [target for _, target in checked]
         for t in self.terms:
             channel = getattr(t, "channel", None)
             if channel is not None and channel not in mc.history_channels:
