@@ -227,16 +227,42 @@ def _cutoff_event(vehicle, events) -> str | None:
     return None
 
 
-def flight_summary(traj, model: FlightModel, limits: Limits = Limits(), ch=None) -> dict:
+def _cutoff(traj, model: FlightModel):
+    """(occurred, t, state) of the cut-off: orbit insertion, last burnout, or the end."""
+    name = _cutoff_event(traj.vehicle, model.events)
+    if name is not None and name in traj.events:
+        rec = traj.events[name]
+        return rec.occurred, rec.t, rec.state
+    return jnp.asarray(True), traj.t_final, traj.y_final
+
+
+def summary_channels(traj, model: FlightModel) -> tuple[dict, dict]:
+    """(channels at the output times, channels at the cut-off) from one evaluation.
+
+    The cut-off state is appended to the output grid so that the diagnostics and channels
+    are traced (and differentiated) once; its downrange is from the first output point.
+    """
+    _, t_c, y_c = _cutoff(traj, model)
+    ys = jax.tree.map(lambda a, b: jnp.concatenate([a, b[None]]), traj.ys, y_c)
+    ts = jnp.append(traj.ts, t_c)
+    phases = jnp.append(traj.phases, traj.phases[-1])
+    ch = channels(ts, ys, diagnostics(ts, ys, traj.vehicle, traj.env, phases), traj.env)
+    return {k: v[:-1] for k, v in ch.items()}, {k: v[-1] for k, v in ch.items()}
+
+
+def flight_summary(
+    traj, model: FlightModel, limits: Limits = Limits(), ch=None, ch_cutoff=None
+) -> dict:
     """Per-flight scalars (traceable; vmap it): status, peaks, cut-off state, orbit, IIP.
 
     Peaks are over the valid output times, refined by `trajectory.peak`. The cut-off is the
     orbit-insertion event if the flight has one, else the last stage's burnout, else the end
     of the flight; quantities that do not apply are NaN (e.g. the impact point of an orbit).
+    `ch`, `ch_cutoff`: the channels of `summary_channels`, if the caller has them.
     """
     vehicle, env = traj.vehicle, traj.env
-    if ch is None:  # `Trajectory.channels` at the output times, if the caller has them
-        ch = channels(traj.ts, traj.ys, traj.diagnostics(), env)
+    if ch is None or ch_cutoff is None:
+        ch, ch_cutoff = summary_channels(traj, model)
     valid = traj.valid
     t_q, q = peak(traj.ts, ch["qbar_pa"], valid)
     k_q = jnp.argmin(jnp.abs(traj.ts - t_q))
@@ -248,17 +274,8 @@ def flight_summary(traj, model: FlightModel, limits: Limits = Limits(), ch=None)
     max_alpha = jnp.max(jnp.where(alpha_on, ch["alpha_total_rad"], 0.0))
     max_gimbal = jnp.max(jnp.where(valid, ch["gimbal_delta_rad"], 0.0))
 
-    name = _cutoff_event(vehicle, model.events)
-    if name is not None and name in traj.events:
-        rec = traj.events[name]
-        occurred, t_c, y_c = rec.occurred, rec.t, rec.state
-    else:
-        occurred, t_c, y_c = jnp.asarray(True), traj.t_final, traj.y_final
-    # The cut-off state's channels, with the downrange measured from the first output point.
-    pair = jax.tree.map(lambda a, b: jnp.stack([a[0], b]), traj.ys, y_c)
-    ts2 = jnp.stack([traj.ts[0], t_c])
-    ph2 = jnp.stack([traj.phases[0], traj.phases[-1]])
-    c2 = channels(ts2, pair, diagnostics(ts2, pair, vehicle, env, ph2), env)
+    occurred, t_c, y_c = _cutoff(traj, model)
+    c2 = ch_cutoff
     nan = jnp.nan
 
     def at_cutoff(x):
@@ -275,14 +292,14 @@ def flight_summary(traj, model: FlightModel, limits: Limits = Limits(), ch=None)
         "max_alpha_rad": max_alpha,
         "max_gimbal_rad": max_gimbal,
         "cutoff_time_s": at_cutoff(t_c),
-        "cutoff_altitude_m": at_cutoff(c2["altitude_m"][1]),
-        "cutoff_speed_inertial_m_s": at_cutoff(c2["speed_inertial_m_s"][1]),
-        "cutoff_speed_earth_m_s": at_cutoff(c2["speed_earth_m_s"][1]),
-        "cutoff_flight_path_angle_rad": at_cutoff(c2["flight_path_angle_rad"][1]),
-        "cutoff_heading_rad": at_cutoff(c2["heading_rad"][1]),
-        "cutoff_downrange_m": at_cutoff(c2["downrange_m"][1]),
-        "cutoff_latitude_rad": at_cutoff(c2["latitude_rad"][1]),
-        "cutoff_longitude_rad": at_cutoff(c2["longitude_rad"][1]),
+        "cutoff_altitude_m": at_cutoff(c2["altitude_m"]),
+        "cutoff_speed_inertial_m_s": at_cutoff(c2["speed_inertial_m_s"]),
+        "cutoff_speed_earth_m_s": at_cutoff(c2["speed_earth_m_s"]),
+        "cutoff_flight_path_angle_rad": at_cutoff(c2["flight_path_angle_rad"]),
+        "cutoff_heading_rad": at_cutoff(c2["heading_rad"]),
+        "cutoff_downrange_m": at_cutoff(c2["downrange_m"]),
+        "cutoff_latitude_rad": at_cutoff(c2["latitude_rad"]),
+        "cutoff_longitude_rad": at_cutoff(c2["longitude_rad"]),
         "cutoff_mass_kg": at_cutoff(y_c.m),
     }
     last = jnp.max(jnp.where(valid, jnp.arange(traj.ts.shape[0]), 0))
@@ -375,6 +392,18 @@ def _sample_status(traj, model, limits, max_alpha, max_qa):
 
 
 # --- the runner ---------------------------------------------------------------------------
+
+
+def _same_structure(a, b) -> bool:
+    """Whether two models differ only in array values (so one compiled program runs both)."""
+    dyn_a, static_a = eqx.partition(a, eqx.is_array)
+    dyn_b, static_b = eqx.partition(b, eqx.is_array)
+    shapes = [(jnp.shape(x), jnp.result_type(x)) for x in jax.tree.leaves(dyn_a)]
+    return (
+        jax.tree.structure(dyn_a) == jax.tree.structure(dyn_b)
+        and shapes == [(jnp.shape(x), jnp.result_type(x)) for x in jax.tree.leaves(dyn_b)]
+        and eqx.tree_equal(static_a, static_b) is True
+    )
 
 
 def _nan_in(tree) -> jax.Array:
@@ -495,8 +524,8 @@ class MonteCarlo:
             max_steps=self.max_steps,
             **kwargs,
         )
-        ch = channels(traj.ts, traj.ys, traj.diagnostics(), env)
-        summary = flight_summary(traj, dispersed, self.limits, ch)
+        ch, ch_cutoff = summary_channels(traj, dispersed)
+        summary = flight_summary(traj, dispersed, self.limits, ch, ch_cutoff)
         hist = {c: jnp.where(traj.valid, ch[c], jnp.nan) for c in self.history_channels}
         return summary, hist
 
@@ -511,9 +540,19 @@ class MonteCarlo:
             self.compile_seconds[chunk] = time.perf_counter() - start
         return self._compiled[chunk]
 
-    def run_indices(self, indices, chunk: int | None = None) -> dict[str, np.ndarray]:
+    def run_indices(self, indices, chunk: int | None = None, model=None) -> dict[str, np.ndarray]:
         """Columns (index, status, summaries, disp.*) for the given global sample indices,
-        computed in fixed-shape chunks (the last one padded), plus ``hist.<channel>``."""
+        computed in fixed-shape chunks (the last one padded), plus ``hist.<channel>``.
+
+        `model`: another nominal `FlightModel` of the same structure (e.g. with tuned gains,
+        `tuning.apply_parameters`) dispersed the same way; it reuses the compiled program.
+        """
+        model = self.model if model is None else model
+        if not _same_structure(model, self.model):
+            raise ValueError(
+                "model must have the structure of the campaign's model (only array values "
+                "may differ); build a new MonteCarlo for another structure"
+            )
         indices = np.asarray(indices, dtype=np.int64)
         if indices.ndim != 1 or indices.size == 0 or indices.min() < 0 or indices.max() >= 2**32:
             raise ValueError("indices must be a non-empty 1-D array of integers in [0, 2**32)")
@@ -522,7 +561,7 @@ class MonteCarlo:
         for start in range(0, indices.size, chunk):
             part = indices[start : start + chunk]
             padded = np.concatenate([part, np.full(chunk - part.size, part[0])])
-            summary, draws, hist = self.compiled(chunk)(self.model, jnp.asarray(padded, jnp.uint32))
+            summary, draws, hist = self.compiled(chunk)(model, jnp.asarray(padded, jnp.uint32))
             cols = {"index": part}
             cols.update({k: np.asarray(v)[: part.size] for k, v in summary.items()})
             cols["status"] = cols["status"].astype(np.int8)

@@ -463,3 +463,32 @@ def test_incidence_limit_condition_weights_alpha_by_dynamic_pressure_and_phase()
     assert cond(3.0, 0.0, 1) == pytest.approx(0.2)  # on the pad: never
     assert cond(3.0, 8000.0, 2) == pytest.approx(0.2)  # coasting: not checked
     assert ev.terminal and ev.direction is False and ev.name == "loss_of_control"
+
+
+def test_another_nominal_model_reuses_the_compiled_program(mc):
+    """run_indices(model=...) flies a model of the same structure (e.g. tuned values) through
+    the program already compiled for the campaign, as a campaign of its own would."""
+    other = eqx.tree_at(lambda m: m.vehicle.aero.cd, mc.model, jnp.asarray(0.4))
+    chunk = 7
+    mc.compiled(chunk)
+    compiled = dict(mc._compiled)
+    got = mc.run_indices(np.arange(chunk), chunk=chunk, model=other)
+    assert mc._compiled == compiled  # nothing new compiled
+    fresh = MonteCarlo(
+        other,
+        mc.dispersions,
+        t1=mc.t1,
+        ts=mc.ts,
+        seed=mc.seed,
+        max_steps=mc.max_steps,
+        history_channels=mc.history_channels,
+        history_samples=mc.history_samples,
+    ).run_indices(np.arange(chunk), chunk=chunk)
+    for c in ("event.ground_impact_s", "max_qbar_pa", "final_downrange_m"):
+        np.testing.assert_allclose(got[c], fresh[c], rtol=1e-12, err_msg=c)
+    base = mc.run_indices(np.arange(chunk), chunk=chunk)
+    ok = base["status"] == 0  # (the campaign's broken samples fly neither model)
+    assert ok.sum() >= 3 and np.all(got["final_downrange_m"][ok] != base["final_downrange_m"][ok])
+    wrong = eqx.tree_at(lambda m: m.events, mc.model, (lj.GroundImpact(), lj.Apogee()))
+    with pytest.raises(ValueError, match="structure of the campaign"):
+        mc.run_indices([0], chunk=1, model=wrong)
