@@ -120,3 +120,49 @@ def test_bad_tuning_setups_are_rejected(tuner, kwargs, match):
     params, terms = args.pop("params"), args.pop("terms")
     with pytest.raises(ValueError, match=match):
         Tuner(tuner.mc, params, terms, **args)
+
+
+# --- robust tuning ------------------------------------------------------------------------
+#
+# The vehicle's mass is dispersed (20 %, 1 sigma). Drag is what makes the impact range depend
+# on the mass (deceleration q S cd / m), so the spread of the range grows with cd. Hitting a
+# range with cd and the eastward launch speed has a one-parameter family of solutions. The
+# target here is the start's own range (the `truth` flight), so the start is already the
+# nominal optimum (nominal loss 0, gradient 0: nominal tuning stays there). The robust loss,
+# the mean squared miss over dispersed flights (= bias^2 + variance), slides along the family
+# to less drag and a faster launch, and so shrinks the Monte Carlo spread of the range.
+
+
+def test_robust_tuning_shrinks_the_monte_carlo_spread_of_the_target(truth):
+    import optax
+
+    from launchjax.dispersions import Dispersion, Normal
+
+    target = truth[0]
+    mc = MonteCarlo(
+        _campaign(TRUE_CD).model,
+        DispersionSet([Dispersion("mass", "y0.m", Normal(0.2), mode="relative")]),
+        t1=60.0,
+        ts=np.linspace(0, 60, 61),
+        max_steps=512,
+        seed=11,
+    )
+    params = [
+        Parameter("vehicle.aero.cd", "positive"),
+        Parameter("y0.v_i[1]", "linear", scale=20.0),  # mostly eastward at this site [m/s]
+    ]
+    tuner = Tuner(mc, params, [Target("impact_downrange_m", target, scale=100.0)], samples=8)
+    robust = tuner.run(steps=150, optimizer=optax.adam(0.1), progress=False)
+    check = np.arange(100, 164)  # 64 other samples than the 8 tuned on
+    miss = {
+        "nominal": mc.run_indices(check)["impact_downrange_m"] - target,
+        "robust": mc.run_indices(check, model=robust["model"])["impact_downrange_m"] - target,
+    }
+    std = {k: float(np.std(m)) for k, m in miss.items()}
+    # Both hit the target on average ...
+    for k, m in miss.items():
+        assert abs(float(np.mean(m))) < 0.3 * std[k], (k, float(np.mean(m)), std[k])
+    # ... and the robust law flies with less drag and a far tighter cloud.
+    assert robust["values"]["vehicle.aero.cd"] < 0.5 * TRUE_CD, robust["values"]
+    assert std["robust"] < 0.5 * std["nominal"], std
+    assert robust["loss"] < 0.5 * robust["initial_loss"]
