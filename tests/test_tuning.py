@@ -9,14 +9,26 @@ so the gradients include the event time's dependence (implicit function theorem)
 
 from __future__ import annotations
 
+import diffrax
 import equinox as eqx
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from test_montecarlo import _model
 
 from launchjax.dispersions import DispersionSet
 from launchjax.montecarlo import MonteCarlo
-from launchjax.tuning import Limit, Parameter, PathMax, Target, Tuner, TuningError
+from launchjax.tuning import (
+    Limit,
+    Minimize,
+    Parameter,
+    PathIntegral,
+    PathMax,
+    Target,
+    Tuner,
+    TuningError,
+)
 
 TRUE_CD = 0.3
 
@@ -72,12 +84,53 @@ def test_gradient_matches_central_differences_over_a_step_sweep(tuner):
     assert float(value) == pytest.approx(loss([0.0]), rel=1e-15)
 
 
-def test_forward_and_reverse_mode_agree(tuner, truth):
-    forward = Tuner(tuner.mc, tuner.params, _terms(truth), adjoint="forward")
-    v_f, g_f = forward.value_and_grad([0.1])
+def _every_term(truth):
+    """One active term of each kind (the first three are the tuner's)."""
+    return _terms(truth) + [
+        Limit("impact_downrange_m", 1.1 * truth[0], scale=100.0, side="lower"),  # active
+        Minimize("impact_time_s", scale=10.0),  # flight time to impact [s]
+        PathIntegral("qbar_pa", scale=1e4),
+    ]
+
+
+@pytest.fixture(scope="module")
+def per_term(tuner, truth):
+    """u -> (term values, d term / d u): forward mode through the flight, one program."""
+    terms = _every_term(truth)
+    mc = tuner.mc
+
+    def values(u):
+        summary, hist = mc.fly(tuner.model_at(u), adjoint=diffrax.ForwardMode())
+        return jnp.stack([t(summary, hist) for t in terms])
+
+    fn = eqx.filter_jit(lambda u: (values(u), jax.jacfwd(values)(u)))
+    return lambda u: tuple(np.asarray(a) for a in fn(jnp.asarray(u, dtype=float)))
+
+
+def test_forward_and_reverse_mode_agree(tuner, per_term):
+    """The tuner's reverse-mode gradient (checkpointed adjoint) and forward mode (jacfwd
+    through diffrax.ForwardMode) of the same loss, away from the start."""
+    v_f, j_f = per_term([0.1])
     v_r, g_r = tuner.value_and_grad([0.1])
-    assert float(v_f) == pytest.approx(float(v_r), rel=1e-12)
-    np.testing.assert_allclose(np.asarray(g_f), np.asarray(g_r), rtol=1e-9)
+    n = len(tuner.terms)
+    assert float(np.sum(v_f[:n])) == pytest.approx(float(v_r), rel=1e-12)
+    np.testing.assert_allclose(np.sum(j_f[:n], axis=0), np.asarray(g_r), rtol=1e-9)
+
+
+def test_every_term_gradient_matches_central_differences(per_term, truth):
+    """Each kind of term (target, limit both sides, minimize, path max, path integral) on
+    its own, w.r.t. a drag coefficient that moves the impact event, over a step sweep."""
+    values, jac = per_term([0.0])
+    names = [type(t).__name__ for t in _every_term(truth)]
+    fds = np.array(
+        [(per_term([h])[0] - per_term([-h])[0]) / (2 * h) for h in (1e-2, 1e-3, 1e-4, 1e-5)]
+    )
+    for k, name in enumerate(names):
+        if k == 1:  # the tuner's limit, far inside: exactly flat
+            assert jac[k, 0] == 0.0 and np.all(fds[:, k] == 0.0), (name, values[k])
+            continue
+        errors = np.abs(fds[:, k] - jac[k, 0]) / abs(jac[k, 0])
+        assert errors.min() < 1e-5, (name, values[k], jac[k, 0], errors)
 
 
 def test_tuning_recovers_the_drag_coefficient(tuner):
