@@ -182,6 +182,19 @@ def simulate(
     def segment(carry, _):
         t_start, y, phase, t_phase, fired, done, ev_t, ev_y, ph_t, ph_y, status = carry
         t_begin = jnp.where(done, t1, t_start)
+        args = (vehicle, env, phase, t_phase, fired)
+        # Each solve starts at a constant time. A start time that depends on the parameters
+        # (an event's) enters through the state instead: y(t_s) = y + (t_s - t) f(t, y),
+        # which changes no value (t_s = t) and carries the derivative exactly. Left in the
+        # solve's t0, it reaches diffrax's clipping of steps to the jump times after it and
+        # gives wrong derivatives (measured: 14 % off for the mass flow, through the tower-
+        # clear and burnout events of the Falcon 9 ascent).
+        t_fixed = jax.lax.stop_gradient(t_begin)
+        f = vector_field(t_fixed, y, args)
+        y = jax.tree.map(
+            lambda a, d: a + (t_fixed - t_begin) * jnp.where(jnp.isfinite(d), d, 0.0), y, f
+        )
+        t_begin = t_fixed
         saveat = diffrax.SaveAt(
             subs=[diffrax.SubSaveAt(ts=jnp.clip(ts, t_begin, t1)), diffrax.SubSaveAt(t1=True)]
         )
@@ -192,7 +205,7 @@ def simulate(
             t1,
             dt0,
             y,
-            args=(vehicle, env, phase, t_phase, fired),
+            args=args,
             saveat=saveat,
             stepsize_controller=controller,
             event=event,

@@ -9,8 +9,7 @@ References are closed forms and physics, not earlier output:
 - a steady crosswind and a wind shear: the PD law holds the attitude (its quasi-steady error
   is the wind's moment over the stiffness J omega_n^2) and the vehicle burns out; with the
   gimbal held at zero (`ZeroGimbal`) the aerodynamically unstable vehicle departs;
-- reverse-mode gradients of the altitude at burnout w.r.t. a gain, the kick angle and the
-  kick time against central finite differences of the same solve;
+- (gradients through the closed loop: tests/test_tuning_falcon.py);
 - unit checks of the commanded attitude, the gravity-turn geometry, the moment law and its
   gimbal allocation through M = (r_g - r_cg) x T u, gain schedules, input errors, the
   [vehicle.control] table errors, and `launchjax run`.
@@ -302,46 +301,8 @@ def test_earth_referenced_gravity_turn_holds_its_azimuth_in_a_crosswind(scenario
 
 
 # --- gradients through the closed loop ------------------------------------------------------
-
-TIGHT = launchjax.Tolerance().scaled(1e-2)  # the scenario flies with scaled(100)
-T1 = 165.0
-
-
-def _burnout_altitude(scenario, p):
-    """Geodetic altitude [m] at the burnout event for p = (omega_n, kick_angle, kick_time)."""
-    vehicle = eqx.tree_at(lambda v: v.command.omega_n.values, scenario.vehicle, p[0] * jnp.ones(2))
-    vehicle = eqx.tree_at(lambda v: v.command.guidance.kick_angle, vehicle, p[1])
-    vehicle = eqx.tree_at(lambda v: v.command.guidance.kick_time, vehicle, p[2])
-    traj = dataclasses.replace(scenario, vehicle=vehicle).simulate(
-        t1=T1, ts=np.array([0.0, T1]), tolerance=TIGHT
-    )
-    event = traj.events["burnout_1"]
-    r_e = scenario.env.dcm_ei(event.t) @ event.state.r_i
-    return scenario.env.shape.geodetic(r_e)[2]
-
-
-@pytest.mark.slow  # compiles reverse mode through the three-phase closed-loop solve (~80 s)
-def test_gradients_wrt_gain_kick_angle_and_kick_time_match_finite_differences(scenario):
-    f = jax.jit(lambda p: _burnout_altitude(scenario, p))
-    grad = jax.jit(jax.grad(lambda p: _burnout_altitude(scenario, p)))
-    p0 = np.array([2.0, 3.0 * DEG, 8.0])
-    g = np.asarray(grad(jnp.asarray(p0)))
-    assert np.all(np.isfinite(g))
-    # Physics of the signs: a later or smaller kick turns less and burns out higher.
-    assert g[1] < 0.0 and g[2] > 0.0
-    rel = {}
-    for step in (1e-2, 1e-3, 1e-4):
-        for k in range(3):
-            h = step * p0[k]
-            e = np.zeros(3)
-            e[k] = h
-            fd = (float(f(p0 + e)) - float(f(p0 - e))) / (2.0 * h)
-            rel[(step, k)] = abs(fd - g[k]) / abs(g[k])
-    # The sweep is V-shaped: truncation (~h^2) dominates at a relative step of 1e-2 (up to
-    # 1.3e-4 measured), the solver's noise (~tol / h) at 1e-4 (up to 1.4e-5); at 1e-3 the
-    # measured errors are 3.3e-6 (omega_n), 1.4e-6 (kick angle), 1.8e-7 (kick time).
-    assert max(rel[(1e-3, k)] for k in range(3)) < 1e-5, rel
-    assert max(rel.values()) < 3e-4, rel
+# tests/test_tuning_falcon.py: the tuning loss of this ascent w.r.t. the gain, the kick angle
+# and time, and the mass flow, against central finite differences.
 
 
 # --- commanded attitude and guidance geometry -----------------------------------------------
