@@ -7,7 +7,8 @@ this edge only and converted once. Unknown keys, wrong types and out-of-range va
 Layout (every table but [vehicle] and [initial] optional)::
 
     [simulation]  t_final_s, t_start_s = 0, output_step_s = 0.1, solver = "tsit5",
-                  tolerance_scale = 1, max_steps = 16384, events = ["ground_impact"],
+                  tolerance_scale = 1, max_steps = 16384, events = ["ground_impact"]
+                  (also "apogee", "apogee_terminal": the flight ends there),
                   target_orbit_altitude_m (optional: cut-off at that circular orbit's energy)
     [earth]       shape = "wgs84" | "sphere" | "flat", radius_m, rotation_rate_rad_s
     [gravity]     model = "zonal" | "j2" | "point_mass" | "uniform", mu_m3_s2, radius_m,
@@ -18,7 +19,8 @@ Layout (every table but [vehicle] and [initial] optional)::
                   "directional_profile", velocity_ned_m_s, altitudes_m, shear_ned_per_m (1/s),
                   reference_altitude_m; speed_m_s, direction_from_deg (blowing from,
                   clockwise from north), scale (directional_profile)
-    [vehicle]     mass_kg, inertia_kg_m2 ([3] or [3][3]), cg_m
+    [vehicle]     mass_kg, inertia_kg_m2 ([3] or [3][3]), cg_m  (type = "launch_vehicle":
+                  `vehicle_config`; type = "rocket", with a rail [launch_site]: `rocket_config`)
     [[vehicle.aero]] type = "constant_drag" | "rate_damping" | "axisymmetric" | "wind_axis"
                   and that model's keys (see `_AERO`)
     [initial]     latitude_deg, longitude_deg, altitude_m, velocity_ned_m_s,
@@ -48,6 +50,7 @@ from launchjax.environment import EllipsoidEarth, Environment, FlatEarth
 from launchjax.events import Apogee, GroundImpact, OrbitInsertion
 from launchjax.initial import initial_state
 from launchjax.launch_site import LaunchSite
+from launchjax.rocket_config import parse_rail_site, parse_rocket
 from launchjax.simulate import SOLVERS, Tolerance, simulate
 from launchjax.trajectory import Trajectory
 from launchjax.vehicle import AbstractVehicle, RigidBody
@@ -299,7 +302,11 @@ def parse_scenario(data: dict, name: str = "scenario") -> Scenario:
     max_steps = int(sim.get("max_steps", 16384, lo=1))
     sim.used.add("events")
     event_names = sim.data.get("events", ["ground_impact"])
-    known = {"ground_impact": GroundImpact, "apogee": Apogee}
+    known = {
+        "ground_impact": GroundImpact,
+        "apogee": Apogee,
+        "apogee_terminal": lambda: Apogee(terminal=True),
+    }
     if not isinstance(event_names, list) or any(e not in known for e in event_names):
         raise ScenarioError(f"simulation.events = {event_names!r}: allowed items {sorted(known)}")
     insertion = sim.get("target_orbit_altitude_m", None, lo=0)
@@ -327,6 +334,10 @@ def parse_scenario(data: dict, name: str = "scenario") -> Scenario:
         except ValueError as err:
             raise ScenarioError(f"launch_site: {err}") from err
         events = (site.tower_clear(), *events)
+    elif vehicle_table.data.get("type") == "rocket":
+        vehicle = parse_rocket(vehicle_table)
+        site = parse_rail_site(top.table("launch_site"))
+        y0 = site.initial_state(env, vehicle, t0)
     else:
         vehicle = _vehicle(vehicle_table)
         y0 = _initial(top.table("initial"), env, float(vehicle.mass), t0)
