@@ -11,7 +11,9 @@ the run time is the median). Summary mode: `MonteCarlo.run(N, out=<temporary dir
 chunk=C)` end to end (files written), compiled first so that the run is timed alone; its
 memory must not grow with N. Each measurement runs in a fresh Python process, so that its
 peak RSS (`resource.getrusage(...).ru_maxrss`) is its own. Prints one JSON line per
-measurement and a human table.
+measurement and a human table. `--smoke` (for the tests: the smallest run that exercises
+the script) flies one chunk of 4 samples of the cheapest campaign, `SMOKE_CAMPAIGN` (NESC 06
+with two dispersions), unless `--campaign` is given.
 """
 
 from __future__ import annotations
@@ -27,11 +29,11 @@ import time
 
 import numpy as np
 
-from benchmarks._common import emit, time_calls
-
 ROOT = pathlib.Path(__file__).resolve().parents[1]
+DEFAULT_CAMPAIGN = "falcon9_ft"
 DEFAULT_CHUNKS = (1, 16, 64, 256, 1024)
-SMOKE_CHUNKS = (1, 4)
+SMOKE_CAMPAIGN = str(ROOT / "benchmarks" / "data" / "nesc_06_drop.toml")
+SMOKE_CHUNKS = (4,)
 
 
 def peak_rss_mib() -> float:
@@ -50,6 +52,8 @@ def _load(campaign: str):
 
 def measure_chunk(campaign: str, chunk: int, repeats: int) -> dict:
     """Compile time and warm run time of one chunk of `chunk` samples (0..chunk-1)."""
+    from benchmarks._common import time_calls  # imports jax: in the measuring process only
+
     mc, rss_loaded = _load(campaign)
     mc.compiled(chunk)
     rss_compiled = peak_rss_mib()
@@ -133,20 +137,28 @@ def _table(rows: list[dict]) -> str:
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--campaign", default="falcon9_ft", help="built-in name or TOML path")
+    parser.add_argument(
+        "--campaign", help=f"built-in name or TOML path (default {DEFAULT_CAMPAIGN})"
+    )
     parser.add_argument("--chunks", type=int, nargs="+", default=list(DEFAULT_CHUNKS))
     parser.add_argument("--repeats", type=int, default=3, help="warm runs per chunk size")
     parser.add_argument(
         "--summary-only", type=int, metavar="N", help="run N samples end to end instead"
     )
     parser.add_argument("--chunk", type=int, default=256, help="chunk of --summary-only")
-    parser.add_argument("--smoke", action="store_true", help="chunks 1 and 4, one repeat")
+    parser.add_argument(
+        "--smoke", action="store_true", help="one chunk of 4 of NESC 06 (SMOKE_CAMPAIGN), once"
+    )
     parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.campaign is None:
+        args.campaign = SMOKE_CAMPAIGN if args.smoke else DEFAULT_CAMPAIGN
     sizes = [*args.chunks, args.chunk, args.repeats, args.summary_only or 1]
     if min(sizes) < 1:
         parser.error("chunk sizes, --chunk, --repeats and --summary-only must be >= 1")
     if args.child:
+        from benchmarks._common import emit
+
         spec = json.loads(args.child)
         kind = spec.pop("kind")
         emit(measure_chunk(**spec) if kind == "chunk" else measure_summary(**spec))

@@ -6,7 +6,15 @@ otherwise, so a user never gets silent float32 results.
 
 The public API is what this module re-exports; the submodules `frames`, `quaternion` and
 `numerics` are public as modules (pure functions).
+
+Importing launchjax also sets ``EQX_ON_ERROR=nan`` unless it is set (or equinox was imported
+first), so that its compiled programs can be kept in JAX's persistent compilation cache
+(`enable_compilation_cache`; why, and what it changes: `launchjax.cache`).
 """
+
+from launchjax import cache as _cache  # first: equinox reads EQX_ON_ERROR when it is imported
+
+_cache.default_error_mode()
 
 import jax as _jax
 
@@ -31,6 +39,7 @@ from launchjax.atmosphere import AtmosphereState as AtmosphereState
 from launchjax.atmosphere import ExponentialAtmosphere as ExponentialAtmosphere
 from launchjax.atmosphere import USStandardAtmosphere1976 as USStandardAtmosphere1976
 from launchjax.atmosphere import Vacuum as Vacuum
+from launchjax.cache import enable_compilation_cache as enable_compilation_cache
 from launchjax.dispersions import Correlation as Correlation
 from launchjax.dispersions import Dispersion as Dispersion
 from launchjax.dispersions import DispersionError as DispersionError
@@ -72,6 +81,14 @@ from launchjax.montecarlo import MonteCarlo as MonteCarlo
 from launchjax.montecarlo import MonteCarloResult as MonteCarloResult
 from launchjax.montecarlo import SampleStatus as SampleStatus
 from launchjax.montecarlo_config import load_campaign as load_campaign
+from launchjax.motor import EngData as EngData
+from launchjax.motor import EngError as EngError
+from launchjax.motor import SolidMotor as SolidMotor
+from launchjax.motor import read_eng as read_eng
+from launchjax.rocket import RailLaunchSite as RailLaunchSite
+from launchjax.rocket import RailState as RailState
+from launchjax.rocket import Rocket as Rocket
+from launchjax.rocket import RocketAerodynamics as RocketAerodynamics
 from launchjax.scenario import Scenario as Scenario
 from launchjax.scenario import ScenarioError as ScenarioError
 from launchjax.scenario import load_scenario as load_scenario

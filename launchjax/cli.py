@@ -7,6 +7,10 @@ launchjax montecarlo CONFIG -n N     dispersed flights of a campaign (built-in o
 launchjax tune CONFIG [-o OUT]       tune parameters by gradient (a campaign file with [tune])
 
 `run` and `montecarlo` take `--params FILE`: tuned values written by `tune`.
+
+Compiled programs are kept in JAX's persistent compilation cache (`launchjax.cache`:
+~/.cache/launchjax/jax, or $LAUNCHJAX_CACHE_DIR; LAUNCHJAX_CACHE_DIR=off switches it off), so
+a second run of the same scenario skips most of the compilation.
 """
 
 from __future__ import annotations
@@ -251,6 +255,9 @@ def main(argv=None) -> int:
     tune.add_argument("--quiet", action="store_true", help="no per-step lines")
     tune.set_defaults(func=cmd_tune)
     args = parser.parse_args(argv)
+    from launchjax.cache import enable_compilation_cache
+
+    enable_compilation_cache()  # before the first compilation of the command
     return args.func(args)
 
 

@@ -1,5 +1,11 @@
 """Test-session settings, applied before anything imports JAX.
 
+A fresh persistent compilation cache per test session (LAUNCHJAX_CACHE_DIR, inherited by
+the pytest-xdist workers, the CLI subprocesses and the benchmark smoke runs; `launchjax`
+commands switch it on, and so does this file for the tests' own processes): identical
+programs compiled by several tests or processes are compiled once. It starts empty, so a
+run never depends on an earlier one; the user's own cache is never touched.
+
 The suite is bound by XLA compilation (hundreds of distinct programs, each run a few times),
 so it compiles with LLVM's backend optimisation off: measured on the Falcon 9 ascent, compile
 26.6 s -> 12.2 s and a warm flight 42 ms -> 63 ms. Results agree to round-off; the
@@ -9,5 +15,13 @@ test with other flags (e.g. XLA_FLAGS= for XLA's defaults).
 """
 
 import os
+import tempfile
 
 os.environ.setdefault("XLA_FLAGS", "--xla_backend_optimization_level=0")
+os.environ.setdefault("LAUNCHJAX_CACHE_DIR", tempfile.mkdtemp(prefix="launchjax-test-cache-"))
+
+
+def pytest_configure(config):
+    import launchjax
+
+    launchjax.enable_compilation_cache()  # $LAUNCHJAX_CACHE_DIR (or off, if set so)

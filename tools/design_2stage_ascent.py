@@ -74,12 +74,18 @@ def main():
     p0 = np.array([np.radians(4.0), 0.27, -0.0012])
     start = time.perf_counter()
     print("start", p0, np.asarray(flight(jnp.asarray(p0))) / 1e3, "km")
-    res = minimize(loss, p0, method="Nelder-Mead",
-                   options=dict(xatol=1e-6, fatol=1e-6, maxfev=300, initial_simplex=None))
+    res = minimize(
+        loss,
+        p0,
+        method="Nelder-Mead",
+        options=dict(xatol=1e-6, fatol=1e-6, maxfev=300, initial_simplex=None),
+    )
     rp, ra = np.asarray(flight(jnp.asarray(res.x)))[:2] / 1e3
-    print(f"best kick {np.degrees(res.x[0]):.4f} deg, tan_theta0 {res.x[1]:.6f}, "
-          f"rate {res.x[2]:.7f} 1/s -> perigee {rp:.2f} km, apogee {ra:.2f} km "
-          f"({res.nfev} flights, {time.perf_counter() - start:.0f} s)")
+    print(
+        f"best kick {np.degrees(res.x[0]):.4f} deg, tan_theta0 {res.x[1]:.6f}, "
+        f"rate {res.x[2]:.7f} 1/s -> perigee {rp:.2f} km, apogee {ra:.2f} km "
+        f"({res.nfev} flights, {time.perf_counter() - start:.0f} s)"
+    )
 
 
 if __name__ == "__main__":

@@ -1,0 +1,182 @@
+"""The benchmark scripts run and print valid JSON lines; the report is built from them.
+
+Every script `benchmarks/NAME.py` (not `_common`, `__main__`, `report`) runs once with
+`--smoke`, through the suite runner (`python -m benchmarks --smoke --only ...`, two scripts at
+a time), so a new script is picked up without a change here. Smoke sizes only (the cheapest
+workloads: NESC 06, one chunk of 4, one parameter); timings are never asserted. Then
+`benchmarks.report` turns the smoke results into the markdown, the plot and the README table
+(into tmp_path, with a copy of the README).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import pathlib
+import subprocess
+import sys
+
+import pytest
+
+from benchmarks import __main__ as suite
+from benchmarks import report
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+SCRIPTS = suite.discover()
+ORDER = ["montecarlo_throughput", "scipy_compare", "work_precision", "single_flight"]
+ORDER += ["gradient_cost", "rocketpy_compare", "scaling"]
+"""Longest first, two at a time; scaling after montecarlo_throughput, whose chunk of 4 of the
+NESC 06 campaign it then loads from the shared cache."""
+
+REQUIRED = {
+    # script: (what of the records checked, fields each of them must have)
+    "single_flight": (
+        "single_flight",
+        {"scenario", "compile_s", "median_s", "solver_steps", "warm_cache_compile_s"},
+    ),
+    "gradient_cost": (
+        "gradient_cost",
+        {"n", "config", "loss_compile_s", "loss_median_s", "peak_rss_mib"},
+    ),
+    "montecarlo_throughput": (
+        "montecarlo_chunk",
+        {"chunk", "compile_s", "trajectories_per_s", "peak_rss_mib"},
+    ),
+    "scaling": ("scaling_batch", {"batch", "trajectories_per_s", "peak_rss_mib", "scenario"}),
+}
+"""Fields the report reads, per script (other scripts: `what` and `machine` only)."""
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory):
+    """Run every script's smoke size through the suite runner; (results file, its run).
+
+    The scripts share one persistent compilation cache (JAX_COMPILATION_CACHE_DIR), so that a
+    program two of them build (the NESC 06 campaign's chunk of 4, the small eager helpers) is
+    compiled once; single_flight's processes use their own, empty one."""
+    out = tmp_path_factory.mktemp("bench") / "smoke.jsonl"
+    cache = tmp_path_factory.mktemp("jax-cache")
+    cmd = [sys.executable, "-m", "benchmarks", "--smoke", "--no-report", "--out", str(out)]
+    order = [n for n in ORDER if n in SCRIPTS] + [n for n in SCRIPTS if n not in ORDER]
+    cmd += ["--jobs", "2", "--timeout", "600", "--only", *order]
+    env = os.environ | {
+        "JAX_COMPILATION_CACHE_DIR": str(cache),
+        "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
+    }
+    proc = subprocess.run(
+        cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env
+    )
+    return out, proc
+
+
+def _records(path: pathlib.Path) -> list[dict]:
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def test_scripts_are_discovered():
+    assert {"single_flight", "gradient_cost", "montecarlo_throughput"} <= set(SCRIPTS)
+    assert not {"_common", "__main__", "report", "__init__"} & set(SCRIPTS)
+
+
+@pytest.mark.parametrize("name", SCRIPTS)
+def test_smoke_run_prints_valid_records(smoke, name):
+    out, proc = smoke
+    records = _records(out)
+    status = next(r for r in records if r["what"] == "suite")["scripts"][name]
+    assert status["status"] == "ok", f"{name}: {status}\n{proc.stdout[-3000:]}"
+    mine = [r for r in records if r.get("script") == name]
+    assert mine and len(mine) == status["records"]
+    for r in mine:
+        assert isinstance(r["what"], str) and r["what"]
+        assert {"jax", "cpus", "device"} <= set(r["machine"])
+    what, fields = REQUIRED.get(name, (None, set()))
+    if what is not None:
+        checked = [r for r in mine if r["what"] == what]
+        assert checked, f"{name}: no {what!r} record"
+        for r in checked:
+            assert fields <= set(r), f"{name}: missing {fields - set(r)}"
+    if name == "single_flight":  # the second process loads the flight from the cache
+        assert all(r["warm_cache_hits"] >= 1 for r in mine)
+
+
+def test_suite_record_and_exit_status(smoke):
+    out, proc = smoke
+    suite_record = _records(out)[-1]
+    assert suite_record["what"] == "suite" and suite_record["mode"] == "smoke"
+    assert "jax" in suite_record["versions"] and set(suite_record["scripts"]) == set(SCRIPTS)
+    ok = all(s["status"] == "ok" for s in suite_record["scripts"].values())
+    assert (proc.returncode == 0) == ok, proc.stdout[-3000:]
+
+
+def test_report_from_smoke_results(smoke, tmp_path):
+    out, _ = smoke
+    readme = tmp_path / "README.md"
+    text = (ROOT / "README.md").read_text()
+    if report.START not in text:
+        text += f"\n{report.START}\n(old table)\n{report.END}\n\nafter the markers\n"
+    readme.write_text(text)
+    docs = tmp_path / "docs"
+    assert report.main([str(out), "--docs", str(docs), "--readme", str(readme)]) == 0
+    md = (docs / "benchmarks.md").read_text()
+    assert md.startswith("# Benchmarks") and "## Single flight" in md and "| nesc_06 |" in md
+    assert (docs / "benchmarks_throughput.png").stat().st_size > 1000  # montecarlo chunk: a point
+    new = readme.read_text()
+    head, rest = new.split(report.START)
+    table, tail = rest.split(report.END)
+    assert head == text.split(report.START)[0] and tail == text.split(report.END)[1]
+    assert "| benchmark | result |" in table and "single flight, nesc_06" in table
+    assert "(old table)" not in table
+
+
+def test_report_survives_missing_and_unknown_scripts(tmp_path):
+    results = tmp_path / "r.jsonl"
+    lines = [
+        {
+            "what": "rocketpy_compare_rocketpy",
+            "script": "rocketpy_compare",
+            "scenario": "x",
+            "trajectories_per_s": 3.0,
+            "machine": {"cpus": 2, "jax": "0"},
+        },
+        {"what": "work_precision", "script": "work_precision", "scenario": "y", "solver": "z"},
+        {"what": "mystery_metric", "script": "mystery", "tolerance": 1e-6, "error": 2.0},
+        {"what": "single_flight", "scenario": "nesc_06", "median_s": 0.002},  # fields missing
+        {
+            "what": "suite",
+            "mode": "default",
+            "started": "2026-12-13T07:00:00+00:00",
+            "host": "h",
+            "versions": {"jax": "0"},
+            "scripts": {"scaling": {"status": "missing", "records": 0}},
+        },
+    ]
+    results.write_text("\n".join(json.dumps(x) for x in lines) + "\nnot json\n")
+    readme = tmp_path / "README.md"
+    readme.write_text("no markers here\n")
+    assert report.main([str(results), "--docs", str(tmp_path), "--readme", str(readme)]) == 0
+    md = (tmp_path / "benchmarks.md").read_text()
+    assert "| scaling | missing | 0 |" in md and "2026-12-13" in md
+    assert "| y | z | - |" in md  # work_precision: fields it lacks are "-"
+    assert "## mystery_metric" in md and "| 1.00e-06 | 2 |" in md  # unknown kind: generic table
+    assert "| nesc_06 | - |" in md  # a missing field is "-", never a guess
+    assert readme.read_text() == "no markers here\n"  # no markers: untouched
+    assert (tmp_path / "benchmarks_throughput.png").exists()  # the RocketPy per-flight rate
+
+
+def test_missing_script_fails_the_suite(tmp_path):
+    out = tmp_path / "r.jsonl"
+    assert suite.main(["--only", "no_such_benchmark", "--out", str(out), "--no-report"]) == 1
+    status = _records(out)[-1]["scripts"]["no_such_benchmark"]
+    assert status["status"] == "missing"
+
+
+def test_a_failing_script_is_reported(tmp_path):
+    def run(name, code, timeout=None):
+        with open(tmp_path / f"{name}.jsonl", "w") as sink:
+            return suite.run_script(name, [sys.executable, "-c", code], timeout, sink)
+
+    status = run("failing", 'print(\'{"what": "x"}\'); raise SystemExit(3)')
+    assert status["status"] == "failed" and status["returncode"] == 3 and status["records"] == 1
+    status = run("silent", "pass")
+    assert status["status"] == "failed" and status["records"] == 0  # exit 0 but no record
+    assert run("slow", "import time; time.sleep(60)", timeout=1.0)["status"] == "timeout"

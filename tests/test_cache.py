@@ -1,0 +1,84 @@
+"""`launchjax.cache`: where the persistent compilation cache lives, how it is switched off, and
+the EQX_ON_ERROR default that lets launchjax's programs into it.
+
+That a flight is actually stored and loaded by a second process is checked by the
+single_flight benchmark's smoke run (tests/test_benchmarks.py: `warm_cache_hits >= 1`).
+"""
+
+from __future__ import annotations
+
+import os
+import pathlib
+import subprocess
+import sys
+
+from launchjax import cache
+
+
+def test_cache_dir_resolution(monkeypatch, tmp_path):
+    monkeypatch.delenv(cache.ENV_VAR, raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    assert cache.cache_dir() == tmp_path / "launchjax" / "jax"
+    monkeypatch.setenv(cache.ENV_VAR, str(tmp_path / "mine"))
+    assert cache.cache_dir() == tmp_path / "mine"
+    assert cache.cache_dir(tmp_path / "arg") == tmp_path / "arg"  # an argument wins
+    for off in ("off", "OFF", "0", "none", ""):
+        monkeypatch.setenv(cache.ENV_VAR, off)
+        assert cache.cache_dir() is None
+    assert cache.cache_dir("off") is None
+
+
+def test_switched_off_cache_changes_nothing(monkeypatch):
+    import jax
+
+    monkeypatch.setenv(cache.ENV_VAR, "off")
+    before = jax.config.jax_compilation_cache_dir
+    assert cache.enable_compilation_cache() is None
+    assert jax.config.jax_compilation_cache_dir == before
+
+
+def _python(code: str, **env) -> str:
+    base = {k: v for k, v in os.environ.items() if k not in ("EQX_ON_ERROR", cache.ENV_VAR)}
+    root = pathlib.Path(__file__).resolve().parents[1]
+    proc = subprocess.run(
+        [sys.executable, "-c", code],
+        env=base | env,
+        cwd=root,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    return proc.stdout.strip()
+
+
+PROBE = """
+import warnings
+{imports}
+import jax, jax.numpy as jnp, equinox as eqx
+f = jax.jit(lambda x: eqx.error_if(x, x > 0, "positive"))
+try:
+    print(float(f(jnp.array(1.0))))
+except Exception:
+    print("raise")
+with warnings.catch_warnings(record=True) as caught:
+    warnings.simplefilter("always")
+    d = launchjax.enable_compilation_cache({path!r})
+c = jax.config
+print(d, c.jax_compilation_cache_dir, c.jax_persistent_cache_min_compile_time_secs)
+print(any("EQX_ON_ERROR=raise" in str(w.message) for w in caught))
+"""
+"""A failing `eqx.error_if` under jit returns NaN (EQX_ON_ERROR=nan) or raises; then the cache
+is switched on, with a warning when the checks raise."""
+
+
+def test_launchjax_first_checks_give_nan_and_the_cache_is_set(tmp_path):
+    d = tmp_path / "c"
+    out = _python(PROBE.format(imports="import launchjax", path=str(d))).splitlines()
+    assert out == ["nan", f"{d} {d} 0.0", "False"]
+    assert d.is_dir() and (d.stat().st_mode & 0o777) == 0o700
+
+
+def test_equinox_first_keeps_raise_and_warns(tmp_path):
+    d = tmp_path / "c"
+    out = _python(PROBE.format(imports="import equinox, launchjax", path=str(d))).splitlines()
+    assert out == ["raise", f"{d} {d} 0.0", "True"]
