@@ -210,7 +210,7 @@ def test_stage_back_pressure_thrust_along_us76_sweep():
     thrust_b, m_dot, p, h = jax.vmap(thrust_and_pressure)(heights)
     np.testing.assert_allclose(h, heights, rtol=0, atol=1e-8)  # geodetic round trip
     p_ref = np.asarray(lj.USStandardAtmosphere1976()(h).pressure)
-    np.testing.assert_allclose(p, p_ref, rtol=1e-15)
+    np.testing.assert_allclose(p, p_ref, rtol=1e-14)  # two programs: round-off
     expected = 9 * (T_VAC - p_ref * AREA)
     np.testing.assert_allclose(thrust_b[:, 0], expected, rtol=1e-14)
     np.testing.assert_array_equal(thrust_b[:, 1:], 0.0)  # gimbal at zero: along body x
