@@ -20,3 +20,5 @@ def test_readme_example_runs(tmp_path, monkeypatch):
     assert len(result.table) == 64 and result.status_counts() == {"ok": 64}
     assert (tmp_path / "mc_drop" / "manifest.json").exists()
     assert namespace["ellipse"].semi_axes[0] > 0
+    tuned = namespace["tuned"]
+    assert tuned["loss"] < 1e-3 * tuned["initial_loss"]
