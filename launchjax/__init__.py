@@ -19,6 +19,7 @@ _cache.default_error_mode()
 import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
+_cache.enable_if_requested()  # LAUNCHJAX_CACHE_DIR=DIR set: the cache is on in any process
 
 from launchjax import constants as constants
 from launchjax import frames as frames

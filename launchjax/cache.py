@@ -9,12 +9,12 @@ tracing and lowering (Python) are paid again in every process.
     import launchjax
     launchjax.enable_compilation_cache()      # ~/.cache/launchjax/jax, or $LAUNCHJAX_CACHE_DIR
 
-The `launchjax` command calls it. ``LAUNCHJAX_CACHE_DIR=DIR`` moves the cache,
-``LAUNCHJAX_CACHE_DIR=off`` switches it off; deleting the directory empties it (entries of
-other JAX versions are never read again; JAX does not evict them unless
-``jax_compilation_cache_max_size`` is set, which needs the `filelock` package). JAX trusts its
-cache: whoever can write to the directory can run code in the processes that read it, so keep
-it private (it is created with mode 0700).
+The `launchjax` command calls it. ``LAUNCHJAX_CACHE_DIR=DIR`` moves the cache and switches it
+on in every process that imports launchjax, ``LAUNCHJAX_CACHE_DIR=off`` switches it off;
+deleting the directory empties it (entries of other JAX versions are never read again; JAX
+does not evict them unless ``jax_compilation_cache_max_size`` is set, which needs the
+`filelock` package). JAX trusts its cache: whoever can write to the directory can run code in
+the processes that read it, so keep it private (it is created with mode 0700).
 
 Two things kept launchjax's programs out of the cache:
 
@@ -45,7 +45,13 @@ import pathlib
 import sys
 import warnings
 
-__all__ = ["enable_compilation_cache", "cache_dir", "default_error_mode", "error_checks_cached"]
+__all__ = [
+    "enable_compilation_cache",
+    "enable_if_requested",
+    "cache_dir",
+    "default_error_mode",
+    "error_checks_cached",
+]
 
 ENV_VAR = "LAUNCHJAX_CACHE_DIR"
 """Environment variable: the cache directory, or one of `OFF` to switch the cache off."""
@@ -65,6 +71,16 @@ def default_error_mode() -> None:
     """
     if "equinox" not in sys.modules:
         os.environ.setdefault("EQX_ON_ERROR", "nan")
+
+
+def enable_if_requested() -> pathlib.Path | None:
+    """`enable_compilation_cache` if $LAUNCHJAX_CACHE_DIR names a directory (importing
+    launchjax calls it: setting the variable switches the cache on in every process, e.g.
+    notebook kernels and scripts, not only in the `launchjax` command)."""
+    value = os.environ.get(ENV_VAR)
+    if value is None or value.strip().lower() in OFF:
+        return None
+    return enable_compilation_cache()
 
 
 def error_checks_cached() -> bool:

@@ -82,3 +82,11 @@ def test_equinox_first_keeps_raise_and_warns(tmp_path):
     d = tmp_path / "c"
     out = _python(PROBE.format(imports="import equinox, launchjax", path=str(d))).splitlines()
     assert out == ["raise", f"{d} {d} 0.0", "True"]
+
+
+def test_the_environment_variable_switches_the_cache_on_at_import(tmp_path):
+    d = tmp_path / "from-env"
+    code = "import launchjax, jax; print(jax.config.jax_compilation_cache_dir)"
+    assert _python(code, LAUNCHJAX_CACHE_DIR=str(d)) == str(d)
+    assert _python(code, LAUNCHJAX_CACHE_DIR="off") == "None"
+    assert _python(code) == "None"  # unset: only the `launchjax` command switches it on
