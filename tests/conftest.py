@@ -25,3 +25,27 @@ def pytest_configure(config):
     import launchjax
 
     launchjax.enable_compilation_cache()  # $LAUNCHJAX_CACHE_DIR (or off, if set so)
+
+
+# The longest files first (measured durations, 2026-12-13): pytest-xdist (--dist loadfile)
+# hands out whole files in collection order, so a long file collected last would leave one
+# worker running alone at the end.
+LONGEST_FIRST = [
+    "test_notebook_tuning.py",
+    "test_benchmarks.py",
+    "test_tuning_falcon.py",
+    "test_readme.py",
+    "test_tuning.py",
+    "test_notebooks.py",
+    "test_simulate_batch_grad.py",
+    "test_guidance_control.py",
+    "test_launch_vehicle.py",
+    "test_scenario.py",
+    "test_sensitivity.py",
+    "test_montecarlo.py",
+]
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {name: k for k, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: order kept

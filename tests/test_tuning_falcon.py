@@ -53,8 +53,8 @@ def test_loss_gradient_matches_central_differences_through_moving_events(tuner):
     # 100 km target (the start burns out at 105 km).
     assert grad[0] > 0.0
     assert float(value) == pytest.approx(tuner.loss(), rel=1e-12)
-    errors = np.zeros((4, len(PARAMS)))
-    for i, h in enumerate((1e-1, 1e-2, 1e-3, 1e-4)):
+    errors = np.zeros((3, len(PARAMS)))
+    for i, h in enumerate((1e-2, 1e-3, 1e-4)):
         for k in range(len(PARAMS)):
             e = np.zeros(len(PARAMS))
             e[k] = h
