@@ -212,7 +212,8 @@ class Tuner:
         samples: None for the nominal flight; or a number of dispersed samples per step
             (robust tuning, sample indices `resample` per step or fixed).
         aggregate: "mean", "mean_std" (mean + k std) or "cvar" (mean of the worst alpha).
-        adjoint: "reverse" (checkpointed, default) or "forward".
+        adjoint: "reverse" (checkpointed, a checkpoint per solver step: max_steps of them, so
+            the backward pass recomputes nothing; default) or "forward".
     """
 
     def __init__(
@@ -266,7 +267,10 @@ class Tuner:
         return {p.path: float(p.value(ui, v0)) for p, v0, ui in zip(self.params, self.v0, u)}
 
     def _flight_loss(self, model):
-        adjoint = diffrax.ForwardMode() if self.adjoint == "forward" else None
+        if self.adjoint == "forward":
+            adjoint = diffrax.ForwardMode()
+        else:  # a checkpoint per step: no recomputation in the backward pass
+            adjoint = diffrax.RecursiveCheckpointAdjoint(checkpoints=self.mc.max_steps)
         summary, hist = self.mc.fly(model, adjoint=adjoint)
         return sum(t(summary, hist) for t in self.terms)
 
