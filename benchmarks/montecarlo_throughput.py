@@ -79,20 +79,18 @@ def measure_chunk(campaign: str, chunk: int, repeats: int) -> dict:
     }
 
 
-def measure_summary(campaign: str, n: int, chunk: int) -> dict:
-    """`MonteCarlo.run(n, out=<temporary directory>, chunk=chunk)` end to end, compile apart."""
-    mc, rss_loaded = _load(campaign)
+def summary_run(mc, n: int, chunk: int, prefix: str = "launchjax-mc-bench-") -> dict:
+    """`mc.run(n, out=<temporary directory>, chunk=chunk)` end to end, compiled beforehand:
+    the record's timing, status, output size and memory fields."""
     mc.compiled(chunk)  # run() pads a short last chunk: one program for every chunk
     rss_compiled = peak_rss_mib()
-    with tempfile.TemporaryDirectory(prefix="launchjax-mc-bench-") as out:
+    with tempfile.TemporaryDirectory(prefix=prefix) as out:
         start = time.perf_counter()
         result = mc.run(n, out=out, chunk=chunk, progress=False)
         run_s = time.perf_counter() - start
         counts = result.status_counts()
         disk = sum(p.stat().st_size for p in pathlib.Path(out).rglob("*") if p.is_file())
     return {
-        "what": "montecarlo_summary",
-        "campaign": campaign,
         "n": n,
         "chunk": chunk,
         "compile_s": mc.compile_seconds[chunk],
@@ -105,10 +103,16 @@ def measure_summary(campaign: str, n: int, chunk: int) -> dict:
         "ms_per_trajectory": 1e3 * run_s / n,
         "status": counts,
         "output_mib": disk / 2**20,
-        "rss_loaded_mib": rss_loaded,
         "rss_compiled_mib": rss_compiled,
         "peak_rss_mib": peak_rss_mib(),
     }
+
+
+def measure_summary(campaign: str, n: int, chunk: int) -> dict:
+    """`MonteCarlo.run(n, out=<temporary directory>, chunk=chunk)` end to end, compile apart."""
+    mc, rss_loaded = _load(campaign)
+    record = {"what": "montecarlo_summary", "campaign": campaign}
+    return record | summary_run(mc, n, chunk) | {"rss_loaded_mib": rss_loaded}
 
 
 def _in_child(spec: dict) -> dict:

@@ -29,12 +29,11 @@ import pathlib
 import subprocess
 import sys
 import tempfile
-import time
 
 import numpy as np
 
 from benchmarks._common import emit, time_calls
-from benchmarks.montecarlo_throughput import peak_rss_mib
+from benchmarks.montecarlo_throughput import peak_rss_mib, summary_run
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -104,32 +103,8 @@ def _measure_batch(mc, batch: int, repeats: int) -> dict:
 
 def _measure_size(mc, n: int, chunk: int) -> dict:
     """`mc.run(n, out=<temporary directory>, chunk=chunk)` end to end, compiled beforehand."""
-    mc.compiled(chunk)
-    rss_compiled = peak_rss_mib()
-    with tempfile.TemporaryDirectory(prefix="launchjax-scaling-run-") as out:
-        start = time.perf_counter()
-        result = mc.run(n, out=out, chunk=chunk, progress=False)
-        run_s = time.perf_counter() - start
-        disk = sum(p.stat().st_size for p in pathlib.Path(out).rglob("*") if p.is_file())
-        counts = result.status_counts()
-    return {
-        "what": "scaling_mc_size",
-        "n": n,
-        "batch": chunk,
-        "chunk": chunk,
-        "compile_s": mc.compile_seconds[chunk],
-        "run_s": run_s,
-        "median_s": run_s,
-        "min_s": run_s,
-        "max_s": run_s,
-        "repeats": 1,
-        "trajectories_per_s": n / run_s,
-        "ms_per_trajectory": 1e3 * run_s / n,
-        "status": counts,
-        "output_mib": disk / 2**20,
-        "rss_compiled_mib": rss_compiled,
-        "peak_rss_mib": peak_rss_mib(),
-    }
+    run = summary_run(mc, n, chunk, prefix="launchjax-scaling-run-")
+    return {"what": "scaling_mc_size", "n": n, "batch": chunk} | run
 
 
 def _child(specs: list[dict]) -> None:
