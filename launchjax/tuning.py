@@ -10,6 +10,7 @@ made of terms on the per-flight summary and time histories:
     Minimize(outcome, scale)              y / scale  (e.g. propellant used, final mass < 0)
     PathMax(channel, scale, sharpness)    (smooth max of the channel along the flight / scale)^2
     PathIntegral(channel, scale)          mean over the flight of (channel / scale)^2
+    Track(channel, reference, scale)      mean over the flight of ((channel - reference) / scale)^2
 
 Every term is dimensionless: `scale` carries the outcome's unit (documented with each
 column in `montecarlo.flight_summary`; channels in `Trajectory.channels`). Terms over the
@@ -46,6 +47,7 @@ __all__ = [
     "Minimize",
     "PathMax",
     "PathIntegral",
+    "Track",
     "Tuner",
     "TuningError",
     "apply_parameters",
@@ -198,6 +200,32 @@ class PathIntegral:
         )
 
 
+@dataclasses.dataclass(frozen=True)
+class Track:
+    """Mean over the output times of ((channel - reference) / scale)^2, x weight: follow a
+    reference history (a designed trajectory, or the flight of a known-good law), given at
+    the campaign's output times (`reference` of the same length as `ts`; NaN where there is
+    none). Times where the flight or the reference has no value are left out."""
+
+    channel: str
+    reference: tuple[float, ...]
+    scale: float
+    weight: float = 1.0
+
+    def __post_init__(self):
+        ref = np.asarray(self.reference, dtype=float)
+        if ref.ndim != 1 or ref.size == 0:
+            raise ValueError(f"Track({self.channel!r}): reference must be a 1-D sequence")
+        object.__setattr__(self, "reference", tuple(float(r) for r in ref))
+
+    def __call__(self, summary, hist):
+        x, ok = _valid(hist, self.channel)
+        ref = jnp.asarray(self.reference)
+        ok = ok & jnp.isfinite(ref)
+        err = jnp.where(ok, (x - jnp.where(ok, ref, 0.0)) / self.scale, 0.0)
+        return self.weight * jnp.sum(err**2) / jnp.maximum(jnp.sum(ok), 1)
+
+
 # --- the tuner --------------------------------------------------------------------------
 
 
@@ -249,6 +277,11 @@ class Tuner:
                 raise ValueError(
                     f"{type(t).__name__}({channel!r}) needs {channel!r} in the campaign's "
                     "history_channels"
+                )
+            if isinstance(t, Track) and len(t.reference) != len(mc.ts):
+                raise ValueError(
+                    f"Track({channel!r}): reference has {len(t.reference)} values, the "
+                    f"campaign's output times {len(mc.ts)}"
                 )
         self.samples, self.aggregate, self.k, self.alpha = samples, aggregate, k, alpha
         self.resample, self.adjoint = resample, adjoint

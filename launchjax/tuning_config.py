@@ -9,7 +9,10 @@
     [[tune.term]]       type = "target" (outcome, target, scale) | "limit" (outcome, limit,
                         scale, side = "upper" | "lower") | "minimize" (outcome, scale) |
                         "path_max" (channel, scale, sharpness) | "path_integral" (channel,
-                        scale); weight = 1
+                        scale) | "track" (channel, scale, reference = a CSV with a time_s
+                        column and the channel's, e.g. a `launchjax run` trajectory; relative
+                        to this file; linear in time onto the output times, NaN outside its
+                        span); weight = 1
 
 Outcome names are the per-sample summary columns (`montecarlo.flight_summary`); channels
 those of `Trajectory.channels` (added to the campaign's histories as needed).
@@ -20,18 +23,49 @@ from __future__ import annotations
 import pathlib
 import tomllib
 
+import numpy as np
 import optax
 
 from launchjax._toml import ScenarioError, Table
-from launchjax.tuning import Limit, Minimize, Parameter, PathIntegral, PathMax, Target, Tuner
+from launchjax.tuning import (
+    Limit,
+    Minimize,
+    Parameter,
+    PathIntegral,
+    PathMax,
+    Target,
+    Track,
+    Tuner,
+)
 
 __all__ = ["load_tuning"]
 
 
-def _term(t: Table):
-    kind = t.choice("type", {"target", "limit", "minimize", "path_max", "path_integral"})
+def _reference(file: pathlib.Path, channel: str, ts, where: str) -> tuple[float, ...]:
+    """The channel's column of a trajectory CSV, linear in time onto ts (NaN outside)."""
+    if not file.is_file():
+        raise ScenarioError(f"{where}: no file {str(file)!r}")
+    with open(file) as f:
+        names = f.readline().strip().split(",")
+    for name in ("time_s", channel):
+        if name not in names:
+            raise ScenarioError(f"{where} {file}: no column {name!r} (columns: {names})")
+    table = np.loadtxt(file, delimiter=",", skiprows=1, ndmin=2)
+    t, x = table[:, names.index("time_s")], table[:, names.index(channel)]
+    if t.size < 2 or np.any(np.diff(t) <= 0):
+        raise ScenarioError(f"{where} {file}: time_s must increase, with >= 2 rows")
+    return tuple(np.interp(ts, t, x, left=np.nan, right=np.nan))
+
+
+def _term(t: Table, base: pathlib.Path, ts):
+    kind = t.choice("type", {"target", "limit", "minimize", "path_max", "path_integral", "track"})
     weight = t.get("weight", 1.0)
     scale = t.get("scale", lo=0, strict_lo=True)
+    if kind == "track":
+        channel = t.text("channel")
+        where = t._key("reference")
+        reference = _reference(base / t.text("reference"), channel, ts, where)
+        return Track(channel, reference, scale, weight)
     if kind in ("path_max", "path_integral"):
         channel = t.text("channel")
         if kind == "path_max":
@@ -71,9 +105,10 @@ def load_tuning(config) -> tuple[Tuner, dict]:
                 )
             )
             p.done()
+        mc = load_campaign(path)
         terms = []
         for t in tune.tables("term"):
-            terms.append(_term(t))
+            terms.append(_term(t, path.parent, mc.ts))
             t.done()
         if not params or not terms:
             raise ScenarioError("tune: give at least one [[tune.parameter]] and one [[tune.term]]")
@@ -93,7 +128,6 @@ def load_tuning(config) -> tuple[Tuner, dict]:
             raise ScenarioError("tune.resample must be true or false")
         tune.done()
         channels = sorted({t.channel for t in terms if hasattr(t, "channel")})
-        mc = load_campaign(path)
         if channels:
             mc = load_campaign(
                 path, history_channels=sorted(set(mc.history_channels) | set(channels))

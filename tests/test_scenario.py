@@ -3,6 +3,7 @@ and the `launchjax run` command writes results that numpy/pandas/scipy open."""
 
 import copy
 import json
+import pathlib
 import tomllib
 
 import numpy as np
@@ -13,6 +14,13 @@ from launchjax.scenario import ScenarioError, load_scenario, parse_scenario
 
 BUILTIN = cli.builtin_scenarios()
 NESC = [f"nesc_{i:02d}" for i in range(1, 11)]
+FLOWN_IN_FULL = {
+    # built-in scenario: the test file that loads it and flies it whole (checked below), so
+    # that its 2 s flight is not compiled again here (the suite is bound by compilation)
+    "falcon9_ft": "test_guidance_control.py",
+    "falcon9_ft_2stage": "test_orbit_insertion.py",
+    "rocketpy_shared": "test_rocket.py",
+}
 
 
 def test_all_ten_nesc_atmospheric_cases_are_built_in():
@@ -23,8 +31,16 @@ def test_all_ten_nesc_atmospheric_cases_are_built_in():
         assert scenario.t1 == 30.0 and len(scenario.ts) == 301
 
 
+def test_scenarios_flown_in_full_elsewhere_are_loaded_there():
+    here = pathlib.Path(__file__).parent
+    for name, file in FLOWN_IN_FULL.items():
+        assert name in BUILTIN
+        text = (here / file).read_text()
+        assert f'"{name}"' in text or f"{name}.toml" in text, (name, file)
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("name", sorted(BUILTIN))
+@pytest.mark.parametrize("name", sorted(set(BUILTIN) - set(FLOWN_IN_FULL)))
 def test_builtin_scenario_loads_and_flies(name):
     scenario = load_scenario(BUILTIN[name])
     t_short = min(scenario.t0 + 2.0, scenario.t1)

@@ -205,7 +205,9 @@ def test_robust_tuning_shrinks_the_monte_carlo_spread_of_the_target(truth):
         Parameter("y0.v_i[1]", "linear", scale=20.0),  # mostly eastward at this site [m/s]
     ]
     tuner = Tuner(mc, params, [Target("impact_downrange_m", target, scale=100.0)], samples=8)
-    robust = tuner.run(steps=150, optimizer=optax.adam(0.1), progress=False)
+    # L-BFGS without a line search, where Adam(0.1) took 150 steps: measured loss 7.4 -> 0.0027
+    # in 40 steps, c_d 0.0045, spread of the range 200 m -> 3.9 m (25 steps: still biased).
+    robust = tuner.run(steps=40, optimizer=optax.lbfgs(0.5, linesearch=None), progress=False)
     check = np.arange(100, 164)  # 64 other samples than the 8 tuned on
     miss = {
         "nominal": mc.run_indices(check)["impact_downrange_m"] - target,

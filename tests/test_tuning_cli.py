@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import json
 
+import jax.numpy as jnp
+import numpy as np
 import pytest
 
 from launchjax import cli
 from launchjax.scenario import ScenarioError
-from launchjax.tuning import load_parameters, save_parameters
+from launchjax.tuning import Track, Tuner, load_parameters, save_parameters
 from launchjax.tuning_config import load_tuning
 
 TUNE = """scenario = "nesc_06"
@@ -101,3 +103,67 @@ def test_builtin_falcon9_tuning_file_parses():
     assert "gimbal_delta_rad" in tuner.mc.history_channels  # added for the path term
     assert tuner.v0[0] == pytest.approx(3.0 * 3.141592653589793 / 180.0)
     assert float(tuner.mc.model.env.wind.v_ned[0]) == -25.0
+    assert tuner.adjoint == "forward"  # 4 parameters
+
+
+TRACK = """
+[[tune.term]]
+type = "track"
+channel = "altitude_m"
+reference = "reference.csv"
+scale = 2.0
+"""
+
+
+def test_track_term_reads_its_reference_onto_the_output_times(tmp_path):
+    # A trajectory CSV as `launchjax run` writes it, coarser than the campaign's output grid
+    # (nesc_06: every 0.1 s over 30 s) and ending at 20 s: linear between, NaN after.
+    t = np.arange(0.0, 20.001, 1.0)
+    np.savetxt(
+        tmp_path / "reference.csv",
+        np.column_stack([t, 9000.0 - 10.0 * t**2, t]),
+        delimiter=",",
+        header="time_s,altitude_m,other",
+        comments="",
+    )
+    config = tmp_path / "tune.toml"
+    config.write_text(TUNE + TRACK)
+    tuner, _ = load_tuning(config)
+    track = tuner.terms[-1]
+    assert isinstance(track, Track) and "altitude_m" in tuner.mc.history_channels
+    ts = np.asarray(tuner.mc.ts)
+    ref = np.asarray(track.reference)
+    inside = ts <= 20.0
+    np.testing.assert_allclose(ref[inside], np.interp(ts[inside], t, 9000.0 - 10.0 * t**2))
+    assert np.all(np.isnan(ref[~inside]))
+    # The term: the mean over the times with both values of ((x - ref) / scale)^2.
+    x = np.where(inside, ref, 0.0) + 4.0  # 2 scales off everywhere the reference is
+    hist = {"altitude_m": jnp.asarray(np.where(ts < 10.0, x, np.nan))}  # the flight ended at 10 s
+    assert float(track({}, hist)) == pytest.approx(4.0, rel=1e-12)
+
+
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        (("reference.csv", "missing.csv"), r"tune.term\[1\].reference: no file"),
+        (('channel = "altitude_m"', 'channel = "mach"'), "no column 'mach'"),
+    ],
+)
+def test_bad_track_terms_name_the_key(tmp_path, change, match):
+    np.savetxt(
+        tmp_path / "reference.csv",
+        [[0.0, 1.0], [1.0, 2.0]],
+        delimiter=",",
+        header="time_s,altitude_m",
+        comments="",
+    )
+    config = tmp_path / "tune.toml"
+    config.write_text(TUNE + TRACK.replace(*change))
+    with pytest.raises(ScenarioError, match=match):
+        load_tuning(config)
+
+
+def test_track_reference_must_match_the_output_times():
+    tuner, _ = load_tuning(cli.builtin_files("tuning")["falcon9_ft_crosswind"])
+    with pytest.raises(ValueError, match="reference has 3 values"):
+        Tuner(tuner.mc, tuner.params, [Track("altitude_m", (1.0, 2.0, 3.0), 1.0)])
