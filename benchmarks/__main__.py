@@ -1,6 +1,7 @@
 """Run the benchmark suite: every script in its own process, JSON lines into one results file.
 
-    python -m benchmarks                     # each script at a modest size (SUITE)
+    python -m benchmarks                     # the headline measurements (SUITE, ~12 min here)
+    python -m benchmarks --full              # each script's own defaults: the whole sweeps
     python -m benchmarks --smoke             # each script at its smallest size (--smoke)
     python -m benchmarks --only single_flight scaling
     python -m benchmarks --list
@@ -58,14 +59,21 @@ EXPECTED = (
 
 SUITE = {
     "single_flight": ["nesc_06", "falcon9_ft", "--repeats", "20"],
-    "gradient_cost": ["--params", "4", "--repeats", "3"],
-    "montecarlo_throughput": ["--chunks", "64", "--repeats", "2"],
-    "scaling": ["--only", "batch", "--batches", "1", "16", "256", "--repeats", "2"],
+    "gradient_cost": ["--params", "10", "--modes", "loss", "reverse", "--repeats", "5"],
+    "montecarlo_throughput": ["--chunks", "256", "--repeats", "2"],
+    "scaling": [
+        *("--only", "batch", "--scenarios", "nesc_06", "falcon9_ft"),
+        *("--batches", "1", "256", "--repeats", "2"),
+    ],
     "scipy_compare": ["--batches", "256", "--repeats", "2"],
-    "work_precision": ["--scales", "0.1", "1", "10", "100", "--repeats", "2"],
+    "work_precision": ["--solvers", "tsit5", "dopri8", "--scales", "1", "100", "--repeats", "2"],
     "rocketpy_compare": ["--chunks", "256", "--repeats", "2"],
 }
-"""Arguments of the default (modest) run; a script not listed runs with its own defaults."""
+"""Arguments of the default run: the numbers of the README table (each of the issue's targets
+once), 12 min 22 s measured on this 2-core machine alone, most of it XLA compilation. `--full`
+runs every script with its own defaults instead: batch sweeps 1 ... 4096, campaign sizes up
+to 10^4 (`python -m benchmarks.scaling --max-n 1000000` for 10^6), gradient cost for 1, 4, 10
+parameters in both modes, four solvers over six tolerances."""
 
 VERSIONS = ("jax", "jaxlib", "diffrax", "equinox", "optimistix", "numpy", "scipy", "rocketpy")
 
@@ -126,9 +134,9 @@ def _kill_group(proc) -> None:
         pass
 
 
-def command(name: str, smoke: bool) -> list[str]:
+def command(name: str, smoke: bool, full: bool = False) -> list[str]:
     """The command line that runs script `name` at the suite's size."""
-    args = ["--smoke"] if smoke else SUITE.get(name, [])
+    args = ["--smoke"] if smoke else [] if full else SUITE.get(name, [])
     return [sys.executable, "-m", f"benchmarks.{name}", *args]
 
 
@@ -189,6 +197,7 @@ def main(argv=None) -> int:
         prog="python -m benchmarks", description=__doc__.splitlines()[0]
     )
     parser.add_argument("--smoke", action="store_true", help="every script at its smallest size")
+    parser.add_argument("--full", action="store_true", help="every script at its own defaults")
     parser.add_argument("--only", nargs="+", metavar="NAME", help="run only these scripts")
     parser.add_argument("--list", action="store_true", help="list the scripts and exit")
     parser.add_argument("--out", type=pathlib.Path, help="results file (.jsonl)")
@@ -198,11 +207,13 @@ def main(argv=None) -> int:
         "--jobs", type=int, default=1, help="scripts run at a time (> 1 disturbs the timings)"
     )
     args = parser.parse_args(argv)
+    if args.smoke and args.full:
+        parser.error("--smoke and --full exclude each other")
     scripts = discover()
     if args.list:
         for name in scripts:
             suite = " ".join(SUITE.get(name, [])) or "(its defaults)"
-            print(f"{name:24s} default: {suite}; smoke: --smoke")
+            print(f"{name:24s} default: {suite}; --full: its defaults; smoke: --smoke")
         for name in EXPECTED:
             if name not in scripts:
                 print(f"{name:24s} MISSING")
@@ -225,7 +236,7 @@ def main(argv=None) -> int:
                 name: pool.submit(
                     run_script,
                     name,
-                    command(name, args.smoke),
+                    command(name, args.smoke, args.full),
                     args.timeout,
                     sink,
                     f"[{name}] " if args.jobs > 1 else "",
@@ -237,7 +248,7 @@ def main(argv=None) -> int:
         suite = {
             "what": "suite",
             "script": "__main__",
-            "mode": "smoke" if args.smoke else "default",
+            "mode": "smoke" if args.smoke else "full" if args.full else "default",
             "started": started.isoformat(timespec="seconds"),
             "finished": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
             "host": platform.node(),

@@ -138,15 +138,15 @@ def readme_table(records, m: dict, docs_link: str) -> list[str]:
             text += f" (fresh-process start {fmt(r.get('warm_cache_start_s'))} s)"
         rows.append((f"single flight, {r['scenario']}", text))
     for r in by_what(records, "gradient_cost"):
-        rows.append(
-            (
-                f"gradient, {r.get('n')} parameters ({pathlib.Path(str(r.get('config'))).stem})",
-                f"reverse {fmt(get(r, ms('reverse_median_s')))} ms "
-                f"({fmt(r.get('reverse_over_loss'))} x a flight), forward "
-                f"{fmt(get(r, ms('forward_median_s')))} ms "
-                f"({fmt(r.get('forward_over_loss'))} x)",
-            )
-        )
+        parts = [
+            f"{mode} {fmt(get(r, ms(f'{mode}_median_s')))} ms "
+            f"({fmt(r.get(f'{mode}_over_loss'))} x a flight)"
+            for mode in ("reverse", "forward")
+            if r.get(f"{mode}_median_s") is not None
+        ]
+        if parts:
+            name = pathlib.Path(str(r.get("config"))).stem
+            rows.append((f"gradient, {r.get('n')} parameters ({name})", ", ".join(parts)))
     for scenario, points in throughput_series(records).items():
         best = max(points, key=lambda p: p[1])
         rows.append(

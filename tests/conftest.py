@@ -35,6 +35,7 @@ LONGEST_FIRST = [
     "test_benchmarks.py",
     "test_tuning_falcon.py",
     "test_readme.py",
+    "test_tuning_recovery.py",
     "test_tuning.py",
     "test_notebooks.py",
     "test_simulate_batch_grad.py",

@@ -28,13 +28,14 @@ the gimbal motion small:
   1 s on: the flight's), the controller gains.
 
 Each optimiser step flies the closed-loop 6DOF ascent and differentiates the loss through the
-whole solve (diffrax, reverse mode with checkpointing): the kick time moves a discontinuity of
-the command and the burnout altitude is read at an event, both differentiated exactly.
+whole solve (diffrax; forward mode, which for four parameters is cheaper than reverse mode,
+as the file says): the kick time moves a discontinuity of the command and the burnout altitude
+is read at an event, both differentiated exactly.
 
 The problem is the built-in file `launchjax/data/tuning/falcon9_ft_crosswind.toml`, what
 `launchjax tune` runs. `LAUNCHJAX_TUNE_STEPS` sets the number of optimiser steps (100 by
 default) and `LAUNCHJAX_MC_SAMPLES` the size of the Monte Carlo check (256); the tests run a
-few of each. Compiling the gradient takes a minute or two on a laptop CPU.""",
+few of each. Compiling the gradient takes about a minute on a laptop CPU.""",
     ),
     (
         "code",
