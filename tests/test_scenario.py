@@ -9,17 +9,18 @@ import tomllib
 import numpy as np
 import pytest
 
-from launchjax import cli, validate
+from launchjax import cli
 from launchjax.scenario import ScenarioError, load_scenario, parse_scenario
 
 BUILTIN = cli.builtin_scenarios()
 NESC = [f"nesc_{i:02d}" for i in range(1, 11)]
 FLOWN_IN_FULL = {
-    # built-in scenario: the test file that loads it and flies it whole (checked below), so
-    # that its 2 s flight is not compiled again here (the suite is bound by compilation)
-    "falcon9_ft": "test_guidance_control.py",
-    "falcon9_ft_2stage": "test_orbit_insertion.py",
-    "rocketpy_shared": "test_rocket.py",
+    # built-in scenario: (the test file that loads it and flies it whole, how it names it);
+    # checked below, so that no built-in is compiled twice in two processes just to fly
+    "falcon9_ft": ("test_guidance_control.py", '"falcon9_ft"'),
+    "falcon9_ft_2stage": ("test_orbit_insertion.py", '"falcon9_ft_2stage"'),
+    "rocketpy_shared": ("test_rocket.py", '"rocketpy_shared"'),
+    **{name: ("test_validate.py", "validate.load_case(case)") for name in NESC},
 }
 
 
@@ -31,28 +32,11 @@ def test_all_ten_nesc_atmospheric_cases_are_built_in():
         assert scenario.t1 == 30.0 and len(scenario.ts) == 301
 
 
-def test_scenarios_flown_in_full_elsewhere_are_loaded_there():
+def test_every_builtin_scenario_is_flown_in_full_by_a_test():
+    assert set(FLOWN_IN_FULL) == set(BUILTIN)
     here = pathlib.Path(__file__).parent
-    for name, file in FLOWN_IN_FULL.items():
-        assert name in BUILTIN
-        text = (here / file).read_text()
-        assert f'"{name}"' in text or f"{name}.toml" in text, (name, file)
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("name", sorted(set(BUILTIN) - set(FLOWN_IN_FULL)))
-def test_builtin_scenario_loads_and_flies(name):
-    scenario = load_scenario(BUILTIN[name])
-    t_short = min(scenario.t0 + 2.0, scenario.t1)
-    traj, ch = validate.fly(scenario, t_final=t_short)
-    assert traj.status_name() == "ok", traj.status_name()
-    assert bool(np.all(np.asarray(traj.valid)))
-    assert float(traj.t_final) == pytest.approx(t_short)
-    for key, value in ch.items():
-        assert np.all(np.isfinite(value)), key
-    data = tomllib.loads(BUILTIN[name].read_text())
-    if "initial" in data:
-        assert ch["altitude_m"][0] == pytest.approx(data["initial"]["altitude_m"], abs=1e-6)
+    for name, (file, marker) in FLOWN_IN_FULL.items():
+        assert marker in (here / file).read_text(), (name, file)
 
 
 def test_nesc_scenarios_express_their_earth_and_wind():

@@ -4,9 +4,10 @@ w.r.t. parameters that move event times and discontinuities: the kick time (a ju
 commanded attitude), the engine mass flow (the burnout event), the kick angle and the
 attitude-loop bandwidth, against central finite differences of the same solve.
 
-The solve is flown at 1e-2 x the default tolerances: at the campaign's looser ones the
+The solve is flown at 1e-3 x the default tolerances: at the campaign's looser ones the
 finite differences see the derivative of the discretisation error (diffrax differentiates
-the steps taken, not how their sizes move with the parameters) and not only the flight's.
+the steps taken, not how their sizes move with the parameters) and not only the flight's
+(at 1e-2 x the bandwidth's best agreement was 1.7e-5, the noise floor of that tolerance).
 """
 
 from __future__ import annotations
@@ -37,8 +38,8 @@ def tuner():
         mc.dispersions,
         t1=mc.t1,
         ts=mc.ts,
-        tolerance=launchjax.Tolerance().scaled(1e-2),
-        max_steps=8192,
+        tolerance=launchjax.Tolerance().scaled(1e-3),
+        max_steps=16384,
         history_channels=mc.history_channels,
     )
     return Tuner(tight, PARAMS, base.terms)
@@ -61,8 +62,7 @@ def test_loss_gradient_matches_central_differences_through_moving_events(tuner):
             fd = (tuner.loss(e) - tuner.loss(-e)) / (2 * h)
             errors[i, k] = abs(fd - grad[k]) / abs(grad[k])
     # A V-shaped sweep per parameter: truncation at large steps, solver noise at small ones.
-    # Measured best: kick time 3.8e-7, mass flow 8.6e-7, kick angle 6.3e-7; the bandwidth,
-    # which shapes the whole flight's gimbal history, 1.7e-5 (at 1e-4, the noise floor of
-    # this tolerance).
+    # Measured best: kick time 4.0e-7 (at 1e-3), mass flow 1.3e-7 (1e-2), kick angle 9.5e-8
+    # (1e-4), bandwidth 5.2e-7 (1e-4).
     best = errors.min(axis=0)
-    assert np.all(best[:3] < 1e-5) and best[3] < 3e-5, errors
+    assert np.all(best < 1e-5), errors

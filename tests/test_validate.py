@@ -6,6 +6,7 @@ widened by no more than the family's own spread, at every 0.1 s (`launchjax.vali
 """
 
 import dataclasses
+import tomllib
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -16,6 +17,7 @@ from launchjax import cli, validate
 from launchjax.constants import FT
 
 CASE_IDS = list(validate.CASES)
+BUILTIN_DIR = cli.builtin_scenarios()["nesc_01"].parent
 
 
 @pytest.fixture(scope="module")
@@ -138,3 +140,19 @@ def test_reconstructed_cases_match_nasa_reference(case):
     # ground track: 1e-6 deg is 0.1 m on the ground
     assert ch["latitude_rad"][-1] * deg == pytest.approx(lat, abs=1e-5)
     assert ch["longitude_rad"][-1] * deg == pytest.approx(lon, abs=1e-6)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", [f"{i:02d}" for i in range(1, 11)])
+def test_every_builtin_nesc_scenario_flies_its_whole_time(case):
+    """Each built-in `nesc_XX` scenario (last in this file: the flights above compiled its
+    program in this process) flies to its final time, every channel finite."""
+    scenario = validate.load_case(case)
+    traj, ch = validate.fly(scenario)
+    assert traj.status_name() == "ok", traj.status_name()
+    assert bool(np.all(np.asarray(traj.valid)))
+    assert float(traj.t_final) == pytest.approx(scenario.t1)
+    for key, value in ch.items():
+        assert np.all(np.isfinite(value)), key
+    data = tomllib.loads((BUILTIN_DIR / f"nesc_{case}.toml").read_text())
+    assert ch["altitude_m"][0] == pytest.approx(data["initial"]["altitude_m"], abs=1e-6)
