@@ -180,3 +180,13 @@ def test_a_failing_script_is_reported(tmp_path):
     status = run("silent", "pass")
     assert status["status"] == "failed" and status["records"] == 0  # exit 0 but no record
     assert run("slow", "import time; time.sleep(60)", timeout=1.0)["status"] == "timeout"
+
+
+def test_default_full_and_smoke_command_lines():
+    base = [sys.executable, "-m", "benchmarks.gradient_cost"]
+    assert suite.command("gradient_cost", smoke=False) == base + suite.SUITE["gradient_cost"]
+    assert suite.command("gradient_cost", smoke=False, full=True) == base  # its own defaults
+    assert suite.command("gradient_cost", smoke=True) == base + ["--smoke"]
+    assert set(suite.SUITE) == set(suite.EXPECTED)
+    with pytest.raises(SystemExit):
+        suite.main(["--smoke", "--full", "--list"])
