@@ -466,6 +466,32 @@ class MonteCarlo:
                 f"history_channels {unknown} are not channels; known: {', '.join(sorted(known))}"
             )
 
+    def replace(self, **changes) -> MonteCarlo:
+        """The same campaign with some constructor arguments changed (model, dispersions, t1,
+        ts, seed, solver, tolerance, max_steps, limits, history_channels, history_samples,
+        config); a new object, so nothing compiled is shared with this one."""
+        kwargs = dict(
+            model=self.model,
+            dispersions=self.dispersions,
+            t1=self.t1,
+            ts=self.ts,
+            seed=self.seed,
+            solver=self.solver,
+            tolerance=self.tolerance,
+            max_steps=self.max_steps,
+            limits=self.limits,
+            history_channels=self.history_channels,
+            history_samples=self.history_samples,
+            config=self.config,
+        )
+        unknown = sorted(set(changes) - set(kwargs))
+        if unknown:
+            raise TypeError(
+                f"MonteCarlo.replace: unknown arguments {unknown}; known: {list(kwargs)}"
+            )
+        kwargs.update(changes)
+        return MonteCarlo(kwargs.pop("model"), kwargs.pop("dispersions"), **kwargs)
+
     @classmethod
     def from_scenario(cls, scenario, dispersions: DispersionSet, *, output_step=1.0, **kw):
         """A campaign over a `Scenario` (its t1, solver, tolerance; output grid `output_step`)."""

@@ -129,9 +129,7 @@ def load_tuning(config) -> tuple[Tuner, dict]:
         tune.done()
         channels = sorted({t.channel for t in terms if hasattr(t, "channel")})
         if channels:
-            mc = load_campaign(
-                path, history_channels=sorted(set(mc.history_channels) | set(channels))
-            )
+            mc = mc.replace(history_channels=sorted(set(mc.history_channels) | set(channels)))
         try:
             tuner = Tuner(mc, params, terms, resample=resample, **options)
         except ValueError as err:

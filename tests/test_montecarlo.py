@@ -465,6 +465,17 @@ def test_incidence_limit_condition_weights_alpha_by_dynamic_pressure_and_phase()
     assert ev.terminal and ev.direction is False and ev.name == "loss_of_control"
 
 
+def test_replace_keeps_every_other_setting(mc):
+    new = mc.replace(max_steps=256, history_samples=2)
+    assert (new.max_steps, new.history_samples, mc.max_steps) == (256, 2, 512)
+    for name in ("model", "dispersions", "t1", "seed", "solver", "tolerance", "limits", "config"):
+        assert getattr(new, name) == getattr(mc, name), name
+    assert np.array_equal(new.ts, mc.ts) and new.history_channels == mc.history_channels
+    assert new._compiled == {}  # its own programs
+    with pytest.raises(TypeError, match="unknown arguments \\['chunk'\\]"):
+        mc.replace(chunk=4)
+
+
 def test_another_nominal_model_reuses_the_compiled_program(mc):
     """run_indices(model=...) flies a model of the same structure (e.g. tuned values) through
     the program already compiled for the campaign, as a campaign of its own would."""
@@ -474,16 +485,7 @@ def test_another_nominal_model_reuses_the_compiled_program(mc):
     compiled = dict(mc._compiled)
     got = mc.run_indices(np.arange(chunk), chunk=chunk, model=other)
     assert mc._compiled == compiled  # nothing new compiled
-    fresh = MonteCarlo(
-        other,
-        mc.dispersions,
-        t1=mc.t1,
-        ts=mc.ts,
-        seed=mc.seed,
-        max_steps=mc.max_steps,
-        history_channels=mc.history_channels,
-        history_samples=mc.history_samples,
-    ).run_indices(np.arange(chunk), chunk=chunk)
+    fresh = mc.replace(model=other).run_indices(np.arange(chunk), chunk=chunk)
     for c in ("event.ground_impact_s", "max_qbar_pa", "final_downrange_m"):
         np.testing.assert_allclose(got[c], fresh[c], rtol=1e-12, err_msg=c)
     base = mc.run_indices(np.arange(chunk), chunk=chunk)

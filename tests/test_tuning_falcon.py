@@ -17,7 +17,6 @@ import pytest
 
 import launchjax
 from launchjax.cli import builtin_files
-from launchjax.montecarlo import MonteCarlo
 from launchjax.tuning import Parameter, Tuner
 from launchjax.tuning_config import load_tuning
 
@@ -32,16 +31,7 @@ PARAMS = [
 @pytest.fixture(scope="module")
 def tuner():
     base, _ = load_tuning(builtin_files("tuning")["falcon9_ft_crosswind"])
-    mc = base.mc
-    tight = MonteCarlo(
-        mc.model,
-        mc.dispersions,
-        t1=mc.t1,
-        ts=mc.ts,
-        tolerance=launchjax.Tolerance().scaled(1e-3),
-        max_steps=16384,
-        history_channels=mc.history_channels,
-    )
+    tight = base.mc.replace(tolerance=launchjax.Tolerance().scaled(1e-3), max_steps=16384)
     return Tuner(tight, PARAMS, base.terms)
 
 

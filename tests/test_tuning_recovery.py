@@ -19,7 +19,6 @@ import optax
 import pytest
 
 from launchjax.cli import builtin_files
-from launchjax.montecarlo import MonteCarlo
 from launchjax.tuning import Parameter, Track, Tuner, apply_parameters
 from launchjax.tuning_config import load_tuning
 
@@ -31,13 +30,10 @@ CHANNELS = ["alpha_rad", "beta_rad"]
 
 def _campaign(model):
     base, _ = load_tuning(builtin_files("tuning")["falcon9_ft_crosswind"])
-    mc = base.mc
-    return MonteCarlo(
-        model if model is not None else mc.model,
-        mc.dispersions,
+    return base.mc.replace(
+        model=model if model is not None else base.mc.model,
         t1=40.0,
         ts=np.arange(0.0, 40.001, 0.5),
-        tolerance=mc.tolerance,
         max_steps=400,
         history_channels=CHANNELS,
     )
