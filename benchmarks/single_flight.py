@@ -86,15 +86,7 @@ def count_evaluations(scenario) -> int:
         jax.debug.callback(lambda: calls.__setitem__(0, calls[0] + 1))
         return original(t, y, args)
 
-    kwargs = dict(
-        t0=scenario.t0,
-        t1=scenario.t1,
-        ts=scenario.ts,
-        solver=scenario.solver,
-        tolerance=scenario.tolerance,
-        max_steps=scenario.max_steps,
-        events=scenario.events,
-    )
+    kwargs = scenario.options()
     sim.vector_field = counted  # read by `simulate` when it builds its ODETerm (at trace time)
     try:
         fly = jax.jit(lambda y0: sim.simulate(scenario.vehicle, scenario.env, y0, **kwargs))

@@ -77,9 +77,9 @@ class Scenario:
     events: tuple
     site: LaunchSite | None = None
 
-    def simulate(self, y0: FlightState | None = None, **overrides) -> Trajectory:
-        """Run the flight from `y0` (default the scenario's); keyword overrides go to `simulate`."""
-        kwargs = dict(
+    def options(self) -> dict:
+        """The keyword arguments of `launchjax.simulate` this scenario flies with."""
+        return dict(
             t0=self.t0,
             t1=self.t1,
             ts=self.ts,
@@ -88,7 +88,10 @@ class Scenario:
             max_steps=self.max_steps,
             events=self.events,
         )
-        kwargs.update(overrides)
+
+    def simulate(self, y0: FlightState | None = None, **overrides) -> Trajectory:
+        """Run the flight from `y0` (default the scenario's); keyword overrides go to `simulate`."""
+        kwargs = self.options() | overrides
         return _simulate_jit(self.vehicle, self.env, self.y0 if y0 is None else y0, **kwargs)
 
 
