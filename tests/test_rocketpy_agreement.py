@@ -12,13 +12,13 @@ time, 0.005 m/s of maximum speed; the tighter bounds below (0.1 %) guard that.
 The scenario file must also be what the export script writes from its `CASE` today.
 """
 
-import importlib.util
 import pathlib
 
 import jax.numpy as jnp
 import pytest
 
 import launchjax as lj
+from benchmarks.rocketpy_compare import load_case
 from launchjax.cli import builtin_scenarios
 
 pytest.importorskip("rocketpy")
@@ -28,17 +28,9 @@ MARGINS = {"apogee_agl_m": 0.015, "apogee_time_s": 0.02, "max_speed_m_s": 0.06}
 MEASURED = {"apogee_agl_m": 1e-3, "apogee_time_s": 1e-3, "max_speed_m_s": 1e-3}
 
 
-def _case():
-    path = ROOT / "tools" / "export_rocketpy_case.py"
-    spec = importlib.util.spec_from_file_location("export_rocketpy_case", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 @pytest.mark.slow
 def test_launchjax_agrees_with_rocketpy():
-    case = _case()
+    case = load_case()  # tools/export_rocketpy_case.py, as the benchmark loads it
     env_rp, rocket_rp, kwargs = case.build_rocketpy()
     assert (ROOT / "launchjax" / "data" / "scenarios" / "rocketpy_shared.toml").read_text() == (
         case.scenario_text(case.CASE, rocket_rp)
