@@ -189,12 +189,8 @@ def simulate(
         # solve's t0, it reaches diffrax's clipping of steps to the jump times after it and
         # gives wrong derivatives (measured: 14 % off for the mass flow, through the tower-
         # clear and burnout events of the Falcon 9 ascent).
-        t_fixed = jax.lax.stop_gradient(t_begin)
-        f = vector_field(t_fixed, y, args)
-        y = jax.tree.map(
-            lambda a, d: a + (t_fixed - t_begin) * jnp.where(jnp.isfinite(d), d, 0.0), y, f
-        )
-        t_begin = t_fixed
+        y = _at_constant_start(t_begin, y, args)
+        t_begin = jax.lax.stop_gradient(t_begin)
         saveat = diffrax.SaveAt(
             subs=[diffrax.SubSaveAt(ts=jnp.clip(ts, t_begin, t1)), diffrax.SubSaveAt(t1=True)]
         )
@@ -307,6 +303,39 @@ def simulate(
         vehicle=vehicle,
         env=env,
     )
+
+
+def _at_constant_start(t_start, y, args):
+    """The state y at t_start, to be integrated from the constant time stop_gradient(t_start).
+
+    Its value is y; its derivative is that of y(t_s) = y + (t_s - t) f(t, y) at t = t_s, so a
+    start time that depends on the parameters reaches the solve through the state. The vector
+    field is evaluated only when the derivative is, not in the flight's own program (about a
+    sixth of it, and of its compile time).
+    """
+    dynamic, static = eqx.partition(args, eqx.is_array)
+
+    @jax.custom_jvp
+    def at(t_start, y, dynamic):
+        # The value must depend on every input its derivative depends on: under vmap, JAX
+        # batches a custom_jvp's value as its primal function does and its tangent as the rule
+        # does, and a batched tangent of an unbatched value fails in the transpose (a shape
+        # error in the backward pass of a vmapped, dispersed batch). An exact zero that depends
+        # on them all (NaN-safe: both branches are 0) makes them agree.
+        leaves = [x for x in jax.tree.leaves((t_start, y, dynamic)) if eqx.is_inexact_array(x)]
+        total = sum(jnp.sum(x) for x in leaves)
+        zero = jnp.where(jnp.isnan(total), 0.0, 0.0)
+        return jax.tree.map(lambda a: a + zero, y)
+
+    @at.defjvp
+    def at_jvp(primals, tangents):
+        t_start, y, dynamic = primals
+        dt, dy, _ = tangents
+        f = vector_field(t_start, y, eqx.combine(dynamic, static))
+        moved = jax.tree.map(lambda d, fi: d - dt * jnp.where(jnp.isfinite(fi), fi, 0.0), dy, f)
+        return at(t_start, y, dynamic), moved
+
+    return at(t_start, y, dynamic)
 
 
 def _all_finite(tree):
