@@ -368,6 +368,43 @@ def _record(occurred, t, stacked, k, t_final, y_final):
     return EventRecord(occurred=occurred, t=jnp.where(occurred, t, t_final), state=state)
 
 
+class _EventNewton(optx.Newton):
+    """Newton's method on diffrax's event function, without a linear solve.
+
+    diffrax hands the root finder one value per event: the triggered event's condition, and
+    exactly 0 for every other (or, when none triggered, the same distance to the step's end for
+    all). Their sum is then the triggered condition, and its Newton step is a scalar division;
+    `optx.Newton` would instead solve the N x 1 least-squares system with lineax, which is most
+    of the root find's compiled program. Iterates, clipping and termination are `optx.Newton`'s.
+    """
+
+    def step(self, fn, y, args, options, state, tags):
+        lower, upper = options.get("lower"), options.get("upper")
+        fx, lin_fn, aux = jax.linearize(lambda _y: fn(_y, args), y, has_aux=True)
+        slope = sum(jax.tree.leaves(lin_fn(jnp.ones_like(y))))
+        diff = sum(jax.tree.leaves(fx)) / slope
+        finite = jnp.isfinite(diff)  # a zero slope fails, as lineax's singular solve would
+        new_y = y - diff
+        if lower is not None:
+            new_y = jnp.maximum(new_y, lower)
+        if upper is not None:
+            new_y = jnp.minimum(new_y, upper)
+        diff = y - new_y
+        diffsize = self.norm(diff / (self.atol + self.rtol * jnp.abs(new_y)))
+        new_state = type(state)(
+            f=fx,
+            linear_state=state.linear_state,
+            diff=diff,
+            diffsize=jnp.asarray(diffsize, dtype=state.diffsize.dtype),
+            diffsize_prev=state.diffsize,
+            result=optx.RESULTS.where(
+                finite, optx.RESULTS.successful, optx.RESULTS.nonlinear_divergence
+            ),
+            step=state.step + 1,
+        )
+        return new_y, new_state, aux
+
+
 def _diffrax_event(events, phased: bool):
     """One diffrax Event: [phase end (if phased)] + the user events, fired ones masked."""
 
@@ -397,7 +434,7 @@ def _diffrax_event(events, phased: bool):
         # of c (geodetic height ~1e-9 m): at 1e-12 the root finder never converged on the
         # ellipsoid, every event came back as a solver failure and ended the flight. The
         # returned time is one Newton step past |dt| < 1e-8 s: far below 1e-9 s in error.
-        root_finder=optx.Newton(rtol=1e-12, atol=1e-8),
+        root_finder=_EventNewton(rtol=1e-12, atol=1e-8),
         direction=([False] if phased else []) + [e.direction for e in events],
     )
 
