@@ -30,6 +30,7 @@ from jaxtyping import Array, ArrayLike, Bool, Float, Int, PyTree
 from launchjax import quaternion as quat
 from launchjax.aero import air_data
 from launchjax.environment import Conditions, Environment
+from launchjax.numerics import solve3
 from launchjax.vehicle import AbstractVehicle, Loads
 
 __all__ = [
@@ -122,7 +123,7 @@ def evaluate(
     a_free = cond.dcm_ib @ loads.force_b / y.m + cond.gravity_i
     a_held = jnp.cross(omega_i, jnp.cross(omega_i, y.r_i))
     h_b = inertia @ y.w_b
-    w_dot = jnp.linalg.solve(inertia, loads.moment_b - jnp.cross(y.w_b, h_b) - inertia_rate @ y.w_b)
+    w_dot = solve3(inertia, loads.moment_b - jnp.cross(y.w_b, h_b) - inertia_rate @ y.w_b)
     dy = FlightState(
         r_i=y.v_i,
         v_i=jnp.where(held, a_held, a_free),

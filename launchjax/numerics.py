@@ -65,6 +65,19 @@ def safe_atan2(y: ArrayLike, x: ArrayLike) -> Array:
     return jnp.where(ok, jnp.arctan2(jnp.where(ok, y, 0.0), jnp.where(ok, x, 1.0)), 0.0)
 
 
+def solve3(a: ArrayLike, b: ArrayLike) -> Array:
+    """x with a @ x = b for one 3 x 3 matrix `a` (non-singular), by its adjugate.
+
+    Three cross products and a division: on CPU far cheaper than `jnp.linalg.solve`, whose
+    LU factorisation and triangular solves are LAPACK calls (each a separate operation of
+    the compiled program), and so is its derivative. Relative error ~ cond(a) x eps: for an
+    inertia matrix (cond ~ 1e3) about 1e-13.
+    """
+    a, b = jnp.asarray(a), jnp.asarray(b)
+    c0, c1, c2 = jnp.cross(a[1], a[2]), jnp.cross(a[2], a[0]), jnp.cross(a[0], a[1])
+    return (c0 * b[0] + c1 * b[1] + c2 * b[2]) / jnp.dot(a[0], c0)
+
+
 def interp1d(x: ArrayLike, xp: ArrayLike, fp: ArrayLike, smoothing: float = 0.0) -> Array:
     """Linear interpolation of fp(xp) at x, clamped to the end values outside [xp0, xpN].
 

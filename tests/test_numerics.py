@@ -96,6 +96,27 @@ def _d_interp(x, s):
     return jax.grad(lambda v: N.interp1d(v, XP, FP, smoothing=s))(x)
 
 
+def test_solve3_against_lapack_for_inertia_like_and_general_matrices():
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        m = rng.normal(size=(3, 3))
+        spd = m @ m.T + np.diag(10.0 ** rng.uniform(3, 8, size=3))  # like an inertia [kg m^2]
+        for a in (spd, m):
+            b = rng.normal(size=3)
+            x = np.asarray(N.solve3(a, b))
+            np.testing.assert_allclose(x, np.linalg.solve(a, b), rtol=1e-10, atol=1e-14)
+
+
+def test_solve3_gradient_is_the_inverse_transpose_product():
+    rng = np.random.default_rng(4)
+    a = rng.normal(size=(3, 3)) + 3 * np.eye(3)
+    b, w = rng.normal(size=3), rng.normal(size=3)
+    ga, gb = jax.grad(lambda a, b: jnp.dot(w, N.solve3(a, b)), argnums=(0, 1))(a, b)
+    lam = np.linalg.solve(a.T, w)  # d(w.x)/db = a^-T w, d/da = -lam x^T
+    np.testing.assert_allclose(gb, lam, rtol=1e-10)
+    np.testing.assert_allclose(ga, -np.outer(lam, np.linalg.solve(a, b)), rtol=1e-10)
+
+
 def test_interp1d_exact_on_knots():
     np.testing.assert_array_equal(interp1d(XP, XP, FP), FP)
 
