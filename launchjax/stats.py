@@ -33,7 +33,6 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from jaxtyping import Bool, Float
 from numpy.typing import ArrayLike
-from scipy import stats
 
 __all__ = [
     "Ellipse",
@@ -379,6 +378,7 @@ def success_lower_bound(n: int, failures: int, confidence: float) -> float:
     >>> round(success_lower_bound(1705, 0, 0.9), 6)
     0.99865
     """
+    from scipy import stats  # imported on use: it costs 0.5 s at launchjax import
     n = _count(n, "n", 1)
     failures = _count(failures, "failures", 0)
     if failures > n:
@@ -406,6 +406,7 @@ def required_samples(probability: float, confidence: float, failures: int = 0) -
     >>> required_samples(0.99865, 0.9), required_samples(0.95, 0.95, failures=1)
     (1705, 93)
     """
+    from scipy import stats  # imported on use: it costs 0.5 s at launchjax import
     p = _open_unit(probability, "probability")
     c = _open_unit(confidence, "confidence")
     f = _count(failures, "failures", 0)
@@ -456,6 +457,7 @@ def order_statistic_bound(
     >>> b["value"], b["order"]
     (58.0, 59)
     """
+    from scipy import stats  # imported on use: it costs 0.5 s at launchjax import
     side = _side(side)
     x = _included(values, mask, allow_inf=True)
     p = _open_unit(probability, "probability")
@@ -559,6 +561,7 @@ def failure_rate(ok_mask: ArrayLike) -> dict:
     >>> r["failures"], round(r["upper_bound_90"], 4)
     (0, 0.0994)
     """
+    from scipy import stats  # imported on use: it costs 0.5 s at launchjax import
     ok = np.asarray(ok_mask)
     if ok.dtype != np.bool_ or ok.ndim != 1 or ok.size == 0:
         raise ValueError(
