@@ -14,7 +14,7 @@ ECI position (~6.4e6 m) is controlled in metres, not relative to its magnitude.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import diffrax
 import equinox as eqx
@@ -368,41 +368,87 @@ def _record(occurred, t, stacked, k, t_final, y_final):
     return EventRecord(occurred=occurred, t=jnp.where(occurred, t, t_final), state=state)
 
 
-class _EventNewton(optx.Newton):
-    """Newton's method on diffrax's event function, without a linear solve.
+class _BracketState(eqx.Module):
+    lo: jax.Array  # the bracket [lo, hi] of the root: g(lo) g(hi) <= 0 once both are known
+    g_lo: jax.Array
+    hi: jax.Array
+    g_hi: jax.Array
+    side: jax.Array  # the end the last point replaced: -1 lo, +1 hi, 0 none yet
+    g_last: jax.Array  # g at the last point
+    step: jax.Array
+
+
+class _EventRootFinder(optx.AbstractRootFinder):
+    """The Illinois method (regula falsi that halves a stuck end's value) on diffrax's event
+    function, within the step that holds the event.
 
     diffrax hands the root finder one value per event: the triggered event's condition, and
     exactly 0 for every other (or, when none triggered, the same distance to the step's end for
-    all). Their sum is then the triggered condition, and its Newton step is a scalar division;
-    `optx.Newton` would instead solve the N x 1 least-squares system with lineax, which is most
-    of the root find's compiled program. Iterates, clipping and termination are `optx.Newton`'s.
+    all); their sum g is the triggered condition. The first two evaluations are g at the
+    step's ends (`options` lower and upper: a sign change, by construction), each later one at
+    the Illinois point of the bracket. One evaluation of g per iteration and no derivative, so
+    the compiled root find holds one copy of the event conditions, where Newton's method holds
+    them and their linearisation (and `optx.Newton` a lineax least-squares solve besides).
+    Superlinear (order ~1.44); the bracket shrinks from both ends. It stops when g = 0 or the
+    bracket is narrower than atol + rtol |t| [s] (the root is then within that of the last
+    point, which it returns), or at once with the step's end when the ends show no sign change
+    (round-off at a condition that is ~0 there). The event time's derivative is
+    `optx.root_find`'s implicit-function one, which does not depend on the method.
     """
 
+    rtol: float
+    atol: float
+    norm: Callable = optx.max_norm  # required of a root finder; unused (y is a scalar)
+
+    def init(self, fn, y, args, options, f_struct, aux_struct, tags):
+        del fn, args, f_struct, aux_struct, tags
+        lo = jnp.asarray(options["lower"], dtype=jnp.result_type(y))
+        hi = jnp.asarray(options["upper"], dtype=lo.dtype)
+        inf = jnp.full_like(lo, jnp.inf)
+        return _BracketState(lo, inf, hi, inf, jnp.array(0), inf, jnp.array(0))
+
     def step(self, fn, y, args, options, state, tags):
-        lower, upper = options.get("lower"), options.get("upper")
-        fx, lin_fn, aux = jax.linearize(lambda _y: fn(_y, args), y, has_aux=True)
-        slope = sum(jax.tree.leaves(lin_fn(jnp.ones_like(y))))
-        diff = sum(jax.tree.leaves(fx)) / slope
-        finite = jnp.isfinite(diff)  # a zero slope fails, as lineax's singular solve would
-        new_y = y - diff
-        if lower is not None:
-            new_y = jnp.maximum(new_y, lower)
-        if upper is not None:
-            new_y = jnp.minimum(new_y, upper)
-        diff = y - new_y
-        diffsize = self.norm(diff / (self.atol + self.rtol * jnp.abs(new_y)))
-        new_state = type(state)(
-            f=fx,
-            linear_state=state.linear_state,
-            diff=diff,
-            diffsize=jnp.asarray(diffsize, dtype=state.diffsize.dtype),
-            diffsize_prev=state.diffsize,
-            result=optx.RESULTS.where(
-                finite, optx.RESULTS.successful, optx.RESULTS.nonlinear_divergence
-            ),
-            step=state.step + 1,
+        del y, options, tags
+        s = state
+        slope = s.g_hi - s.g_lo
+        point = jnp.where(
+            slope == 0,
+            0.5 * (s.lo + s.hi),
+            s.hi - s.g_hi * (s.hi - s.lo) / jnp.where(slope == 0, 1.0, slope),
         )
-        return new_y, new_state, aux
+        first, second, later = s.step == 0, s.step == 1, s.step >= 2
+        t = jnp.where(first, s.lo, jnp.where(second, s.hi, point))
+        out, aux = fn(t, args)
+        g = sum(jax.tree.leaves(out))
+        # A later point replaces the end whose value has its sign; when the same end is
+        # replaced twice in a row the other end's value is halved (Illinois: no stagnation).
+        at_hi = later & (jnp.sign(g) == jnp.sign(s.g_hi))
+        at_lo = later & ~at_hi
+        g_lo = jnp.where(at_hi & (s.side == 1), 0.5 * s.g_lo, s.g_lo)
+        g_hi = jnp.where(at_lo & (s.side == -1), 0.5 * s.g_hi, s.g_hi)
+        new = _BracketState(
+            lo=jnp.where(at_lo, t, s.lo),
+            g_lo=jnp.where(first | at_lo, g, g_lo),
+            hi=jnp.where(at_hi, t, s.hi),
+            g_hi=jnp.where(second | at_hi, g, g_hi),
+            side=jnp.where(at_hi, 1, jnp.where(at_lo, -1, s.side)),
+            g_last=g,
+            step=s.step + 1,
+        )
+        # Until both ends are known the estimate is the step's end (diffrax's y0).
+        return jnp.where(later, t, s.hi), new, aux
+
+    def terminate(self, fn, y, args, options, state, tags):
+        del fn, args, options, tags
+        s = state
+        no_change = (s.step == 2) & (jnp.sign(s.g_lo) * jnp.sign(s.g_hi) > 0)
+        narrow = jnp.abs(s.hi - s.lo) < self.atol + self.rtol * jnp.abs(y)
+        done = (s.step >= 3) & (narrow | (s.g_last == 0))
+        return done | no_change, optx.RESULTS.successful
+
+    def postprocess(self, fn, y, aux, args, options, state, tags, result):
+        del fn, args, options, state, tags, result
+        return y, aux, {}
 
 
 def _diffrax_event(events, phased: bool):
@@ -429,12 +475,12 @@ def _diffrax_event(events, phased: bool):
         return None
     return diffrax.Event(
         cond_fn=conds,
-        # Newton stops when both the time step |dt| < atol + rtol t [s] and the condition
-        # |c| < atol (in the condition's own units) hold. atol must stay above the round-off
-        # of c (geodetic height ~1e-9 m): at 1e-12 the root finder never converged on the
-        # ellipsoid, every event came back as a solver failure and ended the flight. The
-        # returned time is one Newton step past |dt| < 1e-8 s: far below 1e-9 s in error.
-        root_finder=_EventNewton(rtol=1e-12, atol=1e-8),
+        # The bracket is closed to atol + rtol t = 1e-8 s (+ 1e-12 t); the returned time, the
+        # last Illinois point, is far closer to the root (the closed-form tests measure
+        # 1e-15 - 3e-10 s). Unlike optx.Newton, which also needed |c| < atol in the
+        # condition's own units and, at atol 1e-12, never converged on the ellipsoid's
+        # round-off (geodetic height ~1e-9 m), the bracket test has no such floor.
+        root_finder=_EventRootFinder(rtol=1e-12, atol=1e-8),
         direction=([False] if phased else []) + [e.direction for e in events],
     )
 

@@ -394,3 +394,52 @@ def test_rejects_duplicate_event_names(pad):
     veh, env, y0 = pad
     with pytest.raises(ValueError, match="event names"):
         simulate(veh, env, y0, t1=1.0, events=(GroundImpact(), GroundImpact(altitude=5.0)))
+
+
+# --- The event root finder ------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "g, lo, hi, root, tol, steps",
+    [
+        (lambda t: t**3 - 2.0, 1.0, 2.0, 2.0 ** (1.0 / 3.0), 1e-9, 20),
+        (lambda t: 3.0 - jnp.exp(t), 0.0, 2.0, np.log(3.0), 1e-9, 20),  # falling through zero
+        (lambda t: jnp.tanh(50.0 * (t - 0.3)), 0.0, 1.0, 0.3, 1e-9, 30),  # steep, flat away
+        # A triple root converges only linearly, and is flat: 1e7 (1e-6)^3 = 1e-11 [N].
+        (lambda t: 1e7 * (t - 0.25) ** 3, 0.0, 1.0, 0.25, 1e-6, 200),
+        (lambda t: t - 1.0, 1.0, 3.0, 1.0, 1e-12, 5),  # zero at the lower end
+        (lambda t: t + 1.0, 0.0, 1.0, 1.0, 0.0, 2),  # no sign change: the upper end
+    ],
+)
+def test_event_root_finder_locates_roots_in_the_step(g, lo, hi, root, tol, steps):
+    import optimistix as optx
+
+    from launchjax.simulate import _EventRootFinder
+
+    # As diffrax calls it: one value per event, exactly 0 for the events not triggered.
+    def fn(t, _):
+        return [jnp.zeros(()), g(t), jnp.zeros(())]
+
+    options = dict(lower=jnp.asarray(lo), upper=jnp.asarray(hi))
+    finder = _EventRootFinder(rtol=1e-12, atol=1e-8)
+    sol = optx.root_find(fn, finder, jnp.asarray(hi), options=options, throw=False)
+    assert sol.result == optx.RESULTS.successful
+    assert abs(float(sol.value) - root) <= tol
+    assert int(sol.stats["num_steps"]) <= steps
+
+
+def test_event_root_finder_time_derivative_is_the_implicit_one():
+    import optimistix as optx
+
+    from launchjax.simulate import _EventRootFinder
+
+    def root(p):  # t^2 = p on [0.5, 3]: t = sqrt(p), dt/dp = 1 / (2 sqrt(p))
+        def fn(t, p):
+            return [t**2 - p]
+
+        options = dict(lower=jnp.asarray(0.5), upper=jnp.asarray(3.0))
+        finder = _EventRootFinder(rtol=1e-12, atol=1e-8)
+        return optx.root_find(fn, finder, jnp.asarray(3.0), p, options=options).value
+
+    assert float(root(2.0)) == pytest.approx(np.sqrt(2.0), abs=1e-10)
+    assert float(jax.grad(root)(2.0)) == pytest.approx(0.5 / np.sqrt(2.0), rel=1e-9)
