@@ -1,6 +1,6 @@
 """Run the benchmark suite: every script in its own process, JSON lines into one results file.
 
-    python -m benchmarks                     # the headline measurements (SUITE, ~12 min here)
+    python -m benchmarks                     # the headline measurements (SUITE, ~8 min here)
     python -m benchmarks --full              # each script's own defaults: the whole sweeps
     python -m benchmarks --smoke             # each script at its smallest size (--smoke)
     python -m benchmarks --only single_flight scaling
@@ -70,7 +70,7 @@ SUITE = {
     "rocketpy_compare": ["--chunks", "256", "--repeats", "2"],
 }
 """Arguments of the default run: the numbers of the README table (each of the issue's targets
-once), 12 min 22 s measured on this 2-core machine alone, most of it XLA compilation. `--full`
+once), 7 min 45 s measured on this 2-core machine alone, most of it XLA compilation. `--full`
 runs every script with its own defaults instead: batch sweeps 1 ... 4096, campaign sizes up
 to 10^4 (`python -m benchmarks.scaling --max-n 1000000` for 10^6), gradient cost for 1, 4, 10
 parameters in both modes, four solvers over six tolerances."""
