@@ -145,7 +145,8 @@ class DiagnosticsView:
     geodetic position; any other `Conditions` field the environment (`conditions`); only
     the vehicle's fields (`loads`, `cg_b`, `inertia_b`, `phase`, `held`) the full
     `evaluate` (`phase` is known without it). What is never read is never traced, which
-    keeps compile time (the root finder differentiates every condition) and run time down.
+    keeps compile time (every condition is traced in the step loop and in the root find) and
+    run time down.
     """
 
     _GEODETIC = ("r_e", "latitude", "longitude", "altitude")
