@@ -310,8 +310,8 @@ def _at_constant_start(t_start, y, args):
 
     Its value is y; its derivative is that of y(t_s) = y + (t_s - t) f(t, y) at t = t_s, so a
     start time that depends on the parameters reaches the solve through the state. The vector
-    field is evaluated only when the derivative is, not in the flight's own program (about a
-    sixth of it, and of its compile time).
+    field is evaluated only when the derivative is, not in the flight's own program (where it
+    was 1.6k of the Falcon 9 flight's 18k lines of HLO).
     """
     dynamic, static = eqx.partition(args, eqx.is_array)
 
