@@ -34,6 +34,9 @@ import numpy as np
 from jaxtyping import Bool, Float
 from numpy.typing import ArrayLike
 
+# scipy.stats is imported by the functions that use it: at module level it cost 0.5 s of every
+# `import launchjax`.
+
 __all__ = [
     "Ellipse",
     "covariance_ellipse",
@@ -378,7 +381,8 @@ def success_lower_bound(n: int, failures: int, confidence: float) -> float:
     >>> round(success_lower_bound(1705, 0, 0.9), 6)
     0.99865
     """
-    from scipy import stats  # imported on use: it costs 0.5 s at launchjax import
+    from scipy import stats
+
     n = _count(n, "n", 1)
     failures = _count(failures, "failures", 0)
     if failures > n:
@@ -406,7 +410,8 @@ def required_samples(probability: float, confidence: float, failures: int = 0) -
     >>> required_samples(0.99865, 0.9), required_samples(0.95, 0.95, failures=1)
     (1705, 93)
     """
-    from scipy import stats  # imported on use: it costs 0.5 s at launchjax import
+    from scipy import stats
+
     p = _open_unit(probability, "probability")
     c = _open_unit(confidence, "confidence")
     f = _count(failures, "failures", 0)
@@ -457,7 +462,8 @@ def order_statistic_bound(
     >>> b["value"], b["order"]
     (58.0, 59)
     """
-    from scipy import stats  # imported on use: it costs 0.5 s at launchjax import
+    from scipy import stats
+
     side = _side(side)
     x = _included(values, mask, allow_inf=True)
     p = _open_unit(probability, "probability")
@@ -561,7 +567,8 @@ def failure_rate(ok_mask: ArrayLike) -> dict:
     >>> r["failures"], round(r["upper_bound_90"], 4)
     (0, 0.0994)
     """
-    from scipy import stats  # imported on use: it costs 0.5 s at launchjax import
+    from scipy import stats
+
     ok = np.asarray(ok_mask)
     if ok.dtype != np.bool_ or ok.ndim != 1 or ok.size == 0:
         raise ValueError(
