@@ -1,4 +1,4 @@
-"""State-triggered flight events, located by diffrax's event handling (root finder: `simulate`).
+"""State-triggered flight events, located by diffrax's event handling (root finder in `simulate`).
 
 An event is a scalar condition c(t, y) whose zero crossing marks it (in a chosen direction:
 `direction=True` an up-crossing, `False` a down-crossing, `None` either). The condition sees
