@@ -10,6 +10,10 @@ The public API is what this module re-exports; the submodules `frames`, `quatern
 Importing launchjax also sets ``EQX_ON_ERROR=nan`` unless it is set (or equinox was imported
 first), so that its compiled programs can be kept in JAX's persistent compilation cache
 (`enable_compilation_cache`; why, and what it changes: `launchjax.cache`).
+
+Importing launchjax also creates JAX's CPU client with one thread for its programs, unless
+``LAUNCHJAX_CPU_THREADS`` says otherwise or JAX's backends already exist: launchjax's small,
+loop-heavy programs run faster so (why, measured, and how to change it: `launchjax.threads`).
 """
 
 from launchjax import cache as _cache  # first: equinox reads EQX_ON_ERROR when it is imported
@@ -20,6 +24,10 @@ import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
 _cache.enable_if_requested()  # LAUNCHJAX_CACHE_DIR=DIR set: the cache is on in any process
+
+from launchjax import threads as _threads  # before anything creates JAX's CPU client
+
+_threads.configure()  # LAUNCHJAX_CPU_THREADS (default 1): the size of XLA's CPU thread pool
 
 from launchjax import constants as constants
 from launchjax import frames as frames
