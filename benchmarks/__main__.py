@@ -60,7 +60,10 @@ EXPECTED = (
 SUITE = {
     "single_flight": ["nesc_06", "falcon9_ft", "--repeats", "20"],
     "gradient_cost": ["--params", "10", "--modes", "loss", "reverse", "--repeats", "5"],
-    "montecarlo_throughput": ["--chunks", "256", "--repeats", "2"],
+    "montecarlo_throughput": [
+        *("--chunks", "256", "--repeats", "2"),
+        *("--summary", "2048", "--chunk", "256", "--workers", "2"),
+    ],
     "scaling": [
         *("--only", "batch", "--scenarios", "nesc_06", "falcon9_ft"),
         *("--batches", "1", "256", "--repeats", "2"),

@@ -176,7 +176,9 @@ def montecarlo(records) -> list[str]:
         "whole run with its files (summary mode).",
         "",
         *table(chunks, [campaign, ("chunk", "chunk"), *common, ("ok", "ok")]),
-        *table(summaries, [campaign, ("n", "n"), ("chunk", "chunk"), *common]),
+        *table(
+            summaries, [campaign, ("n", "n"), ("chunk", "chunk"), ("workers", "workers"), *common]
+        ),
     ]
 
 

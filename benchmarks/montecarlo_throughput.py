@@ -1,17 +1,22 @@
 """Monte Carlo throughput: compile time, trajectories per second and peak memory vs chunk size.
 
     python -m benchmarks.montecarlo_throughput [--campaign NAME] [--chunks 1 16 64 256 1024]
-        [--repeats N]
-    python -m benchmarks.montecarlo_throughput --summary-only N [--chunk 256]
+        [--repeats N] [--summary N --workers W]
+    python -m benchmarks.montecarlo_throughput --summary-only N [--chunk 256] [--workers W]
     python -m benchmarks.montecarlo_throughput --smoke
 
 Chunk mode: per chunk size, compile the vmapped campaign program once (timed apart), then
 fly one chunk of samples `--repeats` times (`MonteCarlo.run_indices`, results on the host;
 the run time is the median). Summary mode: `MonteCarlo.run(N, out=<temporary directory>,
 chunk=C)` end to end (files written), compiled first so that the run is timed alone; its
-memory must not grow with N. Each measurement runs in a fresh Python process, so that its
-peak RSS (`resource.getrusage(...).ru_maxrss`) is its own. Prints one JSON line per
-measurement and a human table. `--smoke` (for the tests: the smallest run that exercises
+memory must not grow with N (`--summary N`: after the chunk mode's measurements). With
+`--workers W` > 1 the chunks are flown by W worker
+processes, each of which compiles the program itself: the run is timed end to end
+(`run_s`: start, import, compile and flights of the workers), and `trajectories_per_s` is
+N / (`run_s` - `compile_s`), `compile_s` being the first worker's; peak RSS is the parent's.
+Each measurement runs in a fresh Python process, so that its peak RSS
+(`resource.getrusage(...).ru_maxrss`) is its own. Prints one JSON line per measurement and a
+human table. `--smoke` (for the tests: the smallest run that exercises
 the script) flies one chunk of 4 samples of the cheapest campaign, `SMOKE_CAMPAIGN` (NESC 06
 with two dispersions), unless `--campaign` is given.
 """
@@ -79,28 +84,34 @@ def measure_chunk(campaign: str, chunk: int, repeats: int) -> dict:
     }
 
 
-def summary_run(mc, n: int, chunk: int, prefix: str = "launchjax-mc-bench-") -> dict:
-    """`mc.run(n, out=<temporary directory>, chunk=chunk)` end to end, compiled beforehand:
-    the record's timing, status, output size and memory fields."""
-    mc.compiled(chunk)  # run() pads a short last chunk: one program for every chunk
+def summary_run(
+    mc, n: int, chunk: int, prefix: str = "launchjax-mc-bench-", workers: int = 1
+) -> dict:
+    """`mc.run(n, out=<temporary directory>, chunk=chunk, workers=workers)` end to end,
+    compiled beforehand (by the workers, with more than one, within the run): the record's
+    timing, status, output size and memory fields."""
+    if workers == 1:
+        mc.compiled(chunk)  # run() pads a short last chunk: one program for every chunk
     rss_compiled = peak_rss_mib()
     with tempfile.TemporaryDirectory(prefix=prefix) as out:
         start = time.perf_counter()
-        result = mc.run(n, out=out, chunk=chunk, progress=False)
+        result = mc.run(n, out=out, chunk=chunk, progress=False, workers=workers)
         run_s = time.perf_counter() - start
         counts = result.status_counts()
         disk = sum(p.stat().st_size for p in pathlib.Path(out).rglob("*") if p.is_file())
+    flying_s = run_s if workers == 1 else run_s - mc.compile_seconds[chunk]
     return {
         "n": n,
         "chunk": chunk,
+        "workers": workers,
         "compile_s": mc.compile_seconds[chunk],
         "run_s": run_s,
         "median_s": run_s,
         "min_s": run_s,
         "max_s": run_s,
         "repeats": 1,
-        "trajectories_per_s": n / run_s,
-        "ms_per_trajectory": 1e3 * run_s / n,
+        "trajectories_per_s": n / flying_s,
+        "ms_per_trajectory": 1e3 * flying_s / n,
         "status": counts,
         "output_mib": disk / 2**20,
         "rss_compiled_mib": rss_compiled,
@@ -108,11 +119,12 @@ def summary_run(mc, n: int, chunk: int, prefix: str = "launchjax-mc-bench-") -> 
     }
 
 
-def measure_summary(campaign: str, n: int, chunk: int) -> dict:
-    """`MonteCarlo.run(n, out=<temporary directory>, chunk=chunk)` end to end, compile apart."""
+def measure_summary(campaign: str, n: int, chunk: int, workers: int = 1) -> dict:
+    """`MonteCarlo.run(n, out=<temporary directory>, chunk=chunk, workers=workers)` end to
+    end, compile apart."""
     mc, rss_loaded = _load(campaign)
     record = {"what": "montecarlo_summary", "campaign": campaign}
-    return record | summary_run(mc, n, chunk) | {"rss_loaded_mib": rss_loaded}
+    return record | summary_run(mc, n, chunk, workers=workers) | {"rss_loaded_mib": rss_loaded}
 
 
 def _in_child(spec: dict) -> dict:
@@ -149,7 +161,11 @@ def main(argv=None) -> None:
     parser.add_argument(
         "--summary-only", type=int, metavar="N", help="run N samples end to end instead"
     )
-    parser.add_argument("--chunk", type=int, default=256, help="chunk of --summary-only")
+    parser.add_argument(
+        "--summary", type=int, metavar="N", help="also run N samples end to end, after the chunks"
+    )
+    parser.add_argument("--chunk", type=int, default=256, help="chunk of a summary run")
+    parser.add_argument("--workers", type=int, default=1, help="worker processes of a summary run")
     parser.add_argument(
         "--smoke", action="store_true", help="one chunk of 4 of NESC 06 (SMOKE_CAMPAIGN), once"
     )
@@ -157,9 +173,10 @@ def main(argv=None) -> None:
     args = parser.parse_args(argv)
     if args.campaign is None:
         args.campaign = SMOKE_CAMPAIGN if args.smoke else DEFAULT_CAMPAIGN
-    sizes = [*args.chunks, args.chunk, args.repeats, args.summary_only or 1]
+    sizes = [*args.chunks, args.chunk, args.repeats, args.workers]
+    sizes += [args.summary_only or 1, args.summary or 1]
     if min(sizes) < 1:
-        parser.error("chunk sizes, --chunk, --repeats and --summary-only must be >= 1")
+        parser.error("chunk sizes, --chunk, --repeats, --summary(-only), --workers must be >= 1")
     if args.child:
         from benchmarks._common import emit
 
@@ -169,13 +186,29 @@ def main(argv=None) -> None:
         return
     if args.summary_only is not None:
         specs = [
-            dict(kind="summary", campaign=args.campaign, n=args.summary_only, chunk=args.chunk)
+            dict(
+                kind="summary",
+                campaign=args.campaign,
+                n=args.summary_only,
+                chunk=args.chunk,
+                workers=args.workers,
+            )
         ]
     else:
         chunks, repeats = (SMOKE_CHUNKS, 1) if args.smoke else (args.chunks, args.repeats)
         specs = [
             dict(kind="chunk", campaign=args.campaign, chunk=c, repeats=repeats) for c in chunks
         ]
+        if args.summary is not None:
+            specs.append(
+                dict(
+                    kind="summary",
+                    campaign=args.campaign,
+                    n=args.summary,
+                    chunk=args.chunk,
+                    workers=args.workers,
+                )
+            )
     rows = [_in_child(s) for s in specs]
     print()
     print(_table(rows))

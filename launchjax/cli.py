@@ -189,7 +189,14 @@ def cmd_montecarlo(args) -> int:
     out = pathlib.Path(args.output)
     start = time.perf_counter()
     try:
-        result = mc.run(args.n, out, chunk=args.chunk, resume=args.resume, progress=not args.quiet)
+        result = mc.run(
+            args.n,
+            out,
+            chunk=args.chunk,
+            resume=args.resume,
+            progress=not args.quiet,
+            workers=args.workers,
+        )
     except (FileExistsError, ValueError) as err:
         print(f"launchjax montecarlo: {err}", file=sys.stderr)
         return 2
@@ -244,6 +251,12 @@ def main(argv=None) -> int:
     mc.add_argument("--seed", type=int, default=None, help="master seed (default the file's)")
     mc.add_argument("-o", "--output", default="out/montecarlo", help="output directory")
     mc.add_argument("--chunk", type=int, default=256, help="samples per compiled call")
+    mc.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="processes flying the chunks (one per core is fastest; default 1)",
+    )
     mc.add_argument("--resume", action="store_true", help="continue the run in the directory")
     mc.add_argument("--no-plots", action="store_true", help="skip the plots")
     mc.add_argument("--quiet", action="store_true", help="no progress bar")

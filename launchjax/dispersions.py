@@ -397,6 +397,11 @@ class DispersionSet:
         self._checked_for = jax.tree.structure(model)
         return self
 
+    def __getstate__(self):
+        # The resolved targets hold closures, which do not pickle (a `MonteCarlo.run`
+        # worker gets the set pickled): they are resolved again on first use.
+        return self.__dict__ | {"_targets": None, "_checked_for": None}
+
     def _require_checked(self, model):
         if self._targets is None or jax.tree.structure(model) != self._checked_for:
             self.check(model)

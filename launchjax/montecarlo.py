@@ -630,6 +630,7 @@ class MonteCarlo:
         chunk: int = 256,
         resume: bool = False,
         progress: bool = True,
+        workers: int = 1,
     ) -> MonteCarloResult:
         """Fly samples 0..n-1 in chunks; with `out`, write them there (resumable).
 
@@ -640,32 +641,101 @@ class MonteCarlo:
             resume: continue the run in `out` (same configuration, seed and chunk; n may
                 grow): completed chunks are kept, the rest computed.
             progress: show a progress bar (samples/s, ETA) on stderr.
+            workers: processes that fly the chunks (1: this one). Each of more is a fresh
+                Python process that compiles the campaign's program itself (or loads it from
+                the persistent cache) and, with its one XLA thread (`launchjax.threads`),
+                keeps one core busy: use as many as there are cores. The results do not
+                depend on it (sample i is keyed by i). The campaign must pickle.
         """
         if not isinstance(n, int | np.integer) or n < 1:
             raise ValueError(f"n must be a positive integer, got {n!r}")
         if not isinstance(chunk, int | np.integer) or chunk < 1:
             raise ValueError(f"chunk must be a positive integer, got {chunk!r}")
-        n, chunk = int(n), int(chunk)
+        if not isinstance(workers, int | np.integer) or isinstance(workers, bool) or workers < 1:
+            raise ValueError(f"workers must be a positive integer, got {workers!r}")
+        n, chunk, workers = int(n), int(chunk), int(workers)
         plan = [(k, s, min(s + chunk, n)) for k, s in enumerate(range(0, n, chunk))]
         store = None if out is None else _Store(pathlib.Path(out), self, n, chunk, resume)
         pending = [p for p in plan if store is None or not store.done(*p)]
         bar = _progress(n, n - sum(p[2] - p[1] for p in pending), progress)
-        columns = []
+        columns = {}
         try:
-            for k, start, stop in pending:
-                t = time.perf_counter()
-                cols = self.run_indices(np.arange(start, stop), chunk)
+            for k, start, stop, cols, seconds in self._fly_chunks(pending, chunk, workers):
                 if store is None:
-                    columns.append(cols)
+                    columns[k] = cols
                 else:
-                    store.write(k, start, stop, cols, time.perf_counter() - t)
+                    store.write(k, start, stop, cols, seconds)
                 bar.update(stop - start)
         finally:
             bar.close()
         if store is not None:
             return MonteCarloResult(pathlib.Path(out))
-        merged = {key: np.concatenate([c[key] for c in columns]) for key in columns[0]}
+        parts = [columns[k] for k in sorted(columns)]
+        merged = {key: np.concatenate([c[key] for c in parts]) for key in parts[0]}
         return MonteCarloResult.from_columns(merged, self.ts, self.history_samples)
+
+    def _fly_chunks(self, pending, chunk: int, workers: int):
+        """(k, start, stop, columns, seconds) of each pending chunk, as they are done: here,
+        or in `workers` processes (a chunk each at a time, in order of submission)."""
+        if workers == 1 or len(pending) <= 1:
+            for k, start, stop in pending:
+                t = time.perf_counter()
+                yield (
+                    k,
+                    start,
+                    stop,
+                    self.run_indices(np.arange(start, stop), chunk),
+                    (time.perf_counter() - t),
+                )
+            return
+        import concurrent.futures
+        import multiprocessing
+        import pickle
+
+        # "spawn": a fresh interpreter, so that importing launchjax there makes its own JAX
+        # client (a forked one would share this process's threads' state).
+        pool = concurrent.futures.ProcessPoolExecutor(
+            max_workers=min(workers, len(pending)),
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_worker_start,
+            initargs=(pickle.dumps(self),),
+        )
+        with pool:
+            futures = {
+                pool.submit(_worker_chunk, start, stop, chunk): (k, start, stop)
+                for k, start, stop in pending
+            }
+            for future in concurrent.futures.as_completed(futures):
+                k, start, stop = futures[future]
+                cols, seconds, compile_seconds = future.result()
+                if compile_seconds is not None:  # a worker's first chunk: its compilation
+                    self.compile_seconds.setdefault(chunk, compile_seconds)
+                yield k, start, stop, cols, seconds
+
+    def __getstate__(self):
+        state = self.__dict__.copy()  # compiled programs do not pickle: made again on use
+        state["_compiled"], state["compile_seconds"] = {}, {}
+        return state
+
+
+_WORKER_CAMPAIGN: MonteCarlo | None = None
+"""The campaign of a `MonteCarlo.run` worker process (set by `_worker_start`)."""
+
+
+def _worker_start(payload: bytes) -> None:
+    import pickle
+
+    global _WORKER_CAMPAIGN
+    _WORKER_CAMPAIGN = pickle.loads(payload)
+
+
+def _worker_chunk(start: int, stop: int, chunk: int):
+    """(columns, seconds, compile seconds or None) of one chunk, in a worker process."""
+    mc = _WORKER_CAMPAIGN
+    first = chunk not in mc.compile_seconds
+    t = time.perf_counter()
+    cols = mc.run_indices(np.arange(start, stop), chunk)
+    return cols, time.perf_counter() - t, mc.compile_seconds[chunk] if first else None
 
 
 def dataclasses_asdict(module) -> dict:

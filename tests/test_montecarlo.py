@@ -111,6 +111,17 @@ def test_results_do_not_depend_on_chunk_size(mc, reference, chunk):
     _assert_same(mc.run(N, chunk=chunk, progress=False).table, reference, exact=False)
 
 
+def test_worker_processes_give_the_same_samples_and_files(mc, reference, tmp_path):
+    """Two worker processes (each compiles the chunk's program itself) fly chunks of 7: the
+    samples are those of one process, in memory and on disk, whichever worker ends first."""
+    in_memory = mc.run(N, chunk=7, progress=False, workers=2)
+    _assert_same(in_memory.table, reference, exact=False)
+    _assert_same(mc.run(N, chunk=7, progress=False).table, in_memory.table)  # same width
+    assert mc.compile_seconds[7] > 0  # reported from a worker's first chunk
+    on_disk = mc.run(N, tmp_path / "run", chunk=7, progress=False, workers=2)
+    _assert_same(on_disk.table, in_memory.table)
+
+
 def test_campaign_flies_and_flags_the_broken_samples(mc, reference):
     status = reference["status"].to_numpy()
     broken = np.isnan(reference["disp.broken"].to_numpy())
@@ -356,6 +367,9 @@ def test_bad_runner_arguments(mc):
         mc.run(0, progress=False)
     with pytest.raises(ValueError, match="chunk must be a positive integer"):
         mc.run(4, chunk=0, progress=False)
+    for workers in (0, 1.5, True):
+        with pytest.raises(ValueError, match="workers must be a positive integer"):
+            mc.run(4, progress=False, workers=workers)
     with pytest.raises(ValueError, match="history_channels"):
         MonteCarlo(
             _model(), DispersionSet([]), t1=1.0, ts=[0.0, 1.0], history_channels=["altitude_km"]

@@ -125,6 +125,12 @@ def test_unknown_campaign_is_a_clear_error(capsys):
     assert "built-in campaigns: falcon9_ft" in capsys.readouterr().err
 
 
+def test_bad_worker_count_is_a_clear_error(tmp_path, capsys):
+    argv = ["montecarlo", "falcon9_ft", "-n", "2", "--workers", "0", "-o", str(tmp_path / "o")]
+    assert cli.main(argv) == 2
+    assert "workers must be a positive integer, got 0" in capsys.readouterr().err
+
+
 @pytest.mark.slow  # compiles a batched flight (~20 s); the Falcon 9 campaign runs in the notebook
 def test_cli_flies_a_campaign_and_resumes(tmp_path, capsys):
     config = _campaign(
