@@ -1,6 +1,6 @@
 """Run the benchmark suite: every script in its own process, JSON lines into one results file.
 
-    python -m benchmarks                     # the headline measurements (SUITE, ~8 min here)
+    python -m benchmarks                     # the headline measurements (SUITE, ~10 min here)
     python -m benchmarks --full              # each script's own defaults: the whole sweeps
     python -m benchmarks --smoke             # each script at its smallest size (--smoke)
     python -m benchmarks --only single_flight scaling

@@ -645,7 +645,11 @@ class MonteCarlo:
                 Python process that compiles the campaign's program itself (or loads it from
                 the persistent cache) and, with its one XLA thread (`launchjax.threads`),
                 keeps one core busy: use as many as there are cores. The results do not
-                depend on it (sample i is keyed by i). The campaign must pickle.
+                depend on it (sample i is keyed by i). The campaign must pickle, and a script
+                that calls this must do so under ``if __name__ == "__main__":`` (the workers
+                are spawned, and import the script's main module again). Measured on this
+                project's 2-vCPU VM: 2 workers add only 1.1-1.4 x over one process (each
+                worker's chunk is slower while the other runs).
         """
         if not isinstance(n, int | np.integer) or n < 1:
             raise ValueError(f"n must be a positive integer, got {n!r}")
