@@ -184,31 +184,20 @@ def main(argv=None) -> None:
         kind = spec.pop("kind")
         emit(measure_chunk(**spec) if kind == "chunk" else measure_summary(**spec))
         return
+
+    def summary(n):
+        spec = dict(campaign=args.campaign, n=n, chunk=args.chunk, workers=args.workers)
+        return dict(kind="summary", **spec)
+
     if args.summary_only is not None:
-        specs = [
-            dict(
-                kind="summary",
-                campaign=args.campaign,
-                n=args.summary_only,
-                chunk=args.chunk,
-                workers=args.workers,
-            )
-        ]
+        specs = [summary(args.summary_only)]
     else:
         chunks, repeats = (SMOKE_CHUNKS, 1) if args.smoke else (args.chunks, args.repeats)
         specs = [
             dict(kind="chunk", campaign=args.campaign, chunk=c, repeats=repeats) for c in chunks
         ]
         if args.summary is not None:
-            specs.append(
-                dict(
-                    kind="summary",
-                    campaign=args.campaign,
-                    n=args.summary,
-                    chunk=args.chunk,
-                    workers=args.workers,
-                )
-            )
+            specs.append(summary(args.summary))
     rows = [_in_child(s) for s in specs]
     print()
     print(_table(rows))
