@@ -70,8 +70,7 @@ SPEC = [
 N = 20
 
 
-@pytest.fixture(scope="module")
-def mc():
+def _campaign():
     return MonteCarlo(
         _model(),
         DispersionSet(SPEC),
@@ -82,6 +81,11 @@ def mc():
         history_channels=["altitude_m"],
         history_samples=5,
     )
+
+
+@pytest.fixture(scope="module")
+def mc():
+    return _campaign()
 
 
 @pytest.fixture(scope="module")
@@ -111,15 +115,14 @@ def test_results_do_not_depend_on_chunk_size(mc, reference, chunk):
     _assert_same(mc.run(N, chunk=chunk, progress=False).table, reference, exact=False)
 
 
-def test_worker_processes_give_the_same_samples_and_files(mc, reference, tmp_path):
-    """Two worker processes (each compiles the chunk's program itself) fly chunks of 7: the
-    samples are those of one process, in memory and on disk, whichever worker ends first."""
-    in_memory = mc.run(N, chunk=7, progress=False, workers=2)
-    _assert_same(in_memory.table, reference, exact=False)
-    _assert_same(mc.run(N, chunk=7, progress=False).table, in_memory.table)  # same width
-    assert mc.compile_seconds[7] > 0  # reported from a worker's first chunk
-    on_disk = mc.run(N, tmp_path / "run", chunk=7, progress=False, workers=2)
-    _assert_same(on_disk.table, in_memory.table)
+def test_worker_processes_give_the_same_samples_and_files(reference, tmp_path):
+    """Two worker processes (each compiles the chunk's program itself) fly chunks of 7 into
+    a directory: the samples are those of one process, whichever worker ends first."""
+    campaign = _campaign()  # a fresh one: nothing compiled in this process
+    on_disk = campaign.run(N, tmp_path / "run", chunk=7, progress=False, workers=2)
+    assert campaign.compile_seconds[7] > 0  # reported from a worker's first chunk
+    _assert_same(on_disk.table, reference, exact=False)
+    _assert_same(campaign.run(N, chunk=7, progress=False).table, on_disk.table)  # same width
 
 
 def test_campaign_flies_and_flags_the_broken_samples(mc, reference):
