@@ -19,12 +19,6 @@ import tempfile
 
 os.environ.setdefault("XLA_FLAGS", "--xla_backend_optimization_level=0")
 os.environ.setdefault("LAUNCHJAX_CACHE_DIR", tempfile.mkdtemp(prefix="launchjax-test-cache-"))
-# JAX's own CPU thread pool (one thread per core) instead of launchjax's default of one
-# (`launchjax.threads`, tested in tests/test_threads.py): when one xdist worker is left with
-# the last long file, it then has both cores. Measured in clean-clone CI: 909 s for 788 tests
-# with one thread per worker, over the 15-minute budget; 720-769 s for 777 tests with JAX's
-# pool before `launchjax.threads` existed. The benchmarks keep launchjax's default.
-os.environ.setdefault("LAUNCHJAX_CPU_THREADS", "0")
 
 
 def pytest_configure(config):
