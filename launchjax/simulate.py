@@ -14,6 +14,7 @@ ECI position (~6.4e6 m) is controlled in metres, not relative to its magnitude.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 
 import diffrax
@@ -177,7 +178,7 @@ def simulate(
     n_segments = n_phases + sum(not e.terminal for e in events)
     event = _diffrax_event(events, phased=n_phases > 1)
     solver_obj = SOLVERS[solver]()
-    term = diffrax.ODETerm(vector_field)
+    term = diffrax.ODETerm(traced_once(vector_field))
 
     def segment(carry, _):
         t_start, y, phase, t_phase, fired, done, ev_t, ev_y, ph_t, ph_y, status = carry
@@ -303,6 +304,19 @@ def simulate(
         vehicle=vehicle,
         env=env,
     )
+
+
+@functools.cache
+def traced_once(f: Callable) -> Callable:
+    """`f` under `eqx.filter_jit`: inside a traced program, a nested jit is traced to a jaxpr
+    once per signature and shared by every call site, and JAX caches its JVP, linearisation,
+    transpose and lowering per jaxpr. diffrax calls the vector field from several places of a
+    solve (first step size, the step's stages, the adjoint's recomputation), and reverse mode
+    transforms each of them; with the nested jit they reuse one transformed copy. Measured
+    (2026-12-13, this 2-core VM): tracing and lowering the Falcon 9 flight 4.1 -> 2.4 s, the
+    NESC 06 drop's reverse-mode gradient 17 -> 12 s; the same HLO after XLA's inlining, the
+    same results to round-off."""
+    return eqx.filter_jit(f)
 
 
 def _at_constant_start(t_start, y, args):
