@@ -287,6 +287,7 @@ class Tuner:
         self.resample, self.adjoint = resample, adjoint
         self._grad = eqx.filter_jit(self._value_and_grad)
         self._loss = eqx.filter_jit(self._loss_fn)
+        self._values = jax.jit(self._value_vector)  # one dispatch per step, not one per op
 
     def model_at(self, u, model=None):
         """The model with the parameters at the unconstrained values u."""
@@ -297,7 +298,11 @@ class Tuner:
 
     def values(self, u) -> dict[str, float]:
         """path -> parameter value at u."""
-        return {p.path: float(p.value(ui, v0)) for p, v0, ui in zip(self.params, self.v0, u)}
+        vector = np.asarray(self._values(jnp.asarray(u, dtype=float)))
+        return {p.path: float(v) for p, v in zip(self.params, vector)}
+
+    def _value_vector(self, u):
+        return jnp.stack([p.value(ui, v0) for p, v0, ui in zip(self.params, self.v0, u)])
 
     def _flight_loss(self, model):
         if self.adjoint == "forward":
@@ -357,6 +362,12 @@ class Tuner:
             optimizer = optax.adam(optax.exponential_decay(0.1, steps, 0.1))
         u = jnp.zeros(len(self.params))
         state = optimizer.init(u)
+
+        @jax.jit  # one program per run: the optimiser's many small operations, dispatched once
+        def update(grad, state, u):
+            updates, state = optimizer.update(grad, state, u)
+            return optax.apply_updates(u, updates), state
+
         history = []
         best = (np.inf, u)
         for step in range(steps):
@@ -394,8 +405,7 @@ class Tuner:
                 best = (value, u)
             if progress:
                 print(f"tune step {step:4d}  loss {value:.6g}  |grad| {np.linalg.norm(grad):.3g}")
-            updates, state = optimizer.update(jnp.asarray(grad), state, u)
-            u = optax.apply_updates(u, updates)
+            u, state = update(jnp.asarray(grad), state, u)
         final = float(self._grad(u, self._indices(steps))[0])  # the compiled program
         if final < best[0]:
             best = (final, u)

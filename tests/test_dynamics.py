@@ -327,9 +327,10 @@ def test_initial_state_ned_velocity_and_euler_round_trip_through_diagnostics():
     _, diag = evaluate_jit(t0, y, RigidBody(2e4, [1.0, 2.0, 3.0]), WGS84_ENV)
     # v_i -> v_e (Earth-relative, ECEF axes) -> NED, the Trajectory channels' conversion.
     np.testing.assert_allclose(np.asarray(diag.dcm_ne) @ np.asarray(diag.v_e), v_ned, atol=1e-9)
-    np.testing.assert_allclose(
-        [diag.latitude, diag.longitude, diag.altitude], [lat, lon, h], rtol=1e-12, atol=1e-12
-    )
+    np.testing.assert_allclose([diag.latitude, diag.longitude], [lat, lon], rtol=0, atol=1e-12)
+    # The altitude went through ECI and back: a few ulps of |r| = 6.4e6 m (9.3e-10 m) each way
+    # (measured 0 and 1.9e-9 m with XLA's two CPU kernel generators).
+    assert float(diag.altitude) == pytest.approx(h, abs=1e-8)
     # Attitude: C_nb = C_ne C_ei C_ib, and its 3-2-1 angles by hand.
     angle = WGS84_OMEGA * t0
     c_ei = np.array(

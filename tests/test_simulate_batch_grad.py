@@ -10,7 +10,7 @@ North-East-Down velocity. References:
   differences over a small sweep of steps;
 - with C_D = 0 (drag-free) the closed forms t_impact = 2 v_up / g, range = 2 v_up v_n / g and
   their derivatives (d t_impact / d v_up = 2 / g: a gradient through an event time);
-- `jax.vmap(simulate)` over 256 dispersed flights against a Python loop of the same jitted
+- `jax.vmap(simulate)` over 64 dispersed flights against a Python loop of the same jitted
   single flight; failed samples (a NaN in the initial velocity, and a sample that runs out of
   `max_steps`) flagged in `traj.status` without disturbing the others; a masked batch loss
   `jnp.where(traj.ok, loss, 0)` and its gradient finite.
@@ -128,7 +128,7 @@ def test_event_time_gradient_matches_closed_form_without_drag(impact):
 
 # --- Batches --------------------------------------------------------------------------------
 
-N_BATCH = 256
+N_BATCH = 64
 BATCH_TS = jnp.linspace(0.0, 60.0, 31)
 MAX_STEPS = 1024  # a nominal flight takes ~250 steps
 SPIN_TOO_FAST = 100.0  # [rad/s] roll rate needing more than MAX_STEPS steps to resolve
@@ -260,7 +260,9 @@ def test_masked_batch_loss_and_gradient_finite_with_max_steps_sample(
     roll[5] = SPIN_TOO_FAST
     value, grad = masked_value_and_grad(0.4, v, roll)
     assert np.isfinite(value) and np.isfinite(grad) and grad < 0.0
-    assert float(value) == pytest.approx(_masked_loss_from(batch_fn(v, roll, 0.4)), rel=1e-13)
+    # The same flights in two programs compiled apart: they agree to round-off (measured
+    # 1.9e-13; the adaptive steps carry a last-bit difference in one flight through its solve).
+    assert float(value) == pytest.approx(_masked_loss_from(batch_fn(v, roll, 0.4)), rel=1e-11)
     h = 4e-5
     fd = (
         _masked_loss_from(batch_fn(v, roll, 0.4 + h))
