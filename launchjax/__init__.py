@@ -14,9 +14,10 @@ first), so that its compiled programs can be kept in JAX's persistent compilatio
 Importing launchjax also creates JAX's CPU client with one thread for its programs, unless
 ``LAUNCHJAX_CPU_THREADS`` says otherwise or JAX's backends already exist: launchjax's small,
 loop-heavy programs run faster so (why, measured, and how to change it: `launchjax.threads`).
-Before that it adds ``--xla_cpu_use_fusion_emitters=false`` to ``XLA_FLAGS`` (for the jaxlib
-versions it was measured with, unless the variable names the flag): XLA's older CPU kernel
-generator compiles launchjax's programs faster (`launchjax.xla_flags`).
+It creates the client with ``--xla_cpu_use_fusion_emitters=false`` added to ``XLA_FLAGS`` (for
+the jaxlib versions it was measured with, unless the variable names the flag; the variable is
+restored afterwards): XLA's older CPU kernel generator compiles launchjax's programs faster
+(`launchjax.xla_flags`).
 """
 
 from launchjax import cache as _cache  # first: equinox reads EQX_ON_ERROR when it is imported
@@ -28,13 +29,11 @@ import jax as _jax
 _jax.config.update("jax_enable_x64", True)
 _cache.enable_if_requested()  # LAUNCHJAX_CACHE_DIR=DIR set: the cache is on in any process
 
-from launchjax import xla_flags as _xla_flags  # before anything creates JAX's CPU client
+from launchjax import threads as _threads  # before anything creates JAX's CPU client
+from launchjax import xla_flags as _xla_flags
 
-_xla_flags.configure()  # XLA_FLAGS += --xla_cpu_use_fusion_emitters=false (launchjax.xla_flags)
-
-from launchjax import threads as _threads
-
-_threads.configure()  # LAUNCHJAX_CPU_THREADS (default 1): the size of XLA's CPU thread pool
+with _xla_flags.applied():  # XLA_FLAGS += --xla_cpu_use_fusion_emitters=false, then restored
+    _threads.configure()  # LAUNCHJAX_CPU_THREADS (default 1): the size of XLA's CPU pool
 
 from launchjax import constants as constants
 from launchjax import frames as frames

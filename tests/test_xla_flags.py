@@ -1,10 +1,11 @@
-"""`launchjax.xla_flags`: the XLA flags set when launchjax is imported.
+"""`launchjax.xla_flags`: the XLA flag JAX's CPU client is made with when launchjax is imported.
 
-XLA reads ``XLA_FLAGS`` once per process, so the cases that import launchjax run in fresh
-interpreters. Whether the older CPU kernel generator is in use shows in the compiled program:
-XLA's fusion emitters wrap a lone reduce-window (a cumulative sum) into a fusion of its own
-(``wrapped_reduce-window``), the older emitter compiles it as it is. The compile-time and
-speed effects are measured in the module's docstring and the benchmarks, not here.
+XLA reads ``XLA_FLAGS`` once per process, when the client is made, so the cases that import
+launchjax run in fresh interpreters (with the persistent compilation cache off, so that each
+compiles for itself). Whether the older CPU kernel generator is in use shows in the compiled
+program: XLA's fusion emitters wrap a lone reduce-window (a cumulative sum) into a fusion of
+its own (``wrapped_reduce-window``), the older emitter compiles it as it is. The compile-time
+and speed effects are measured in the module's docstring and the benchmarks, not here.
 """
 
 from __future__ import annotations
@@ -25,8 +26,9 @@ PROBE = """
 import os
 import launchjax, jax, jax.numpy as jnp
 text = jax.jit(jnp.cumsum).lower(jnp.ones(8)).compile().as_text()
-print(repr(os.environ.get("XLA_FLAGS", "")), "wrapped_reduce-window" in text)
+print(repr(os.environ.get("XLA_FLAGS")), "wrapped_reduce-window" in text)
 """
+"""XLA_FLAGS after the import (None: unset), and whether XLA's fusion emitters compiled."""
 
 needs_tested_jaxlib = pytest.mark.skipif(
     xla_flags._jaxlib_version() not in xla_flags.TESTED_JAXLIB,
@@ -34,8 +36,9 @@ needs_tested_jaxlib = pytest.mark.skipif(
 )
 
 
-def _probe(xla: str | None) -> tuple[str, bool]:
-    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+def _probe(xla: str | None) -> tuple[str | None, bool]:
+    drop = ("XLA_FLAGS", "JAX_COMPILATION_CACHE_DIR")
+    env = {k: v for k, v in os.environ.items() if k not in drop} | {"LAUNCHJAX_CACHE_DIR": "off"}
     if xla is not None:
         env["XLA_FLAGS"] = xla
     proc = subprocess.run(
@@ -47,11 +50,11 @@ def _probe(xla: str | None) -> tuple[str, bool]:
 
 
 @needs_tested_jaxlib
-def test_import_adds_the_flag_and_xla_uses_the_older_emitter():
+def test_xla_uses_the_older_emitter_and_the_variable_is_restored():
     flags, wrapped = _probe(None)
-    assert flags == f"--{FLAG}=false" and not wrapped
+    assert flags is None and not wrapped  # subprocesses inherit no flag they did not ask for
     flags, wrapped = _probe("--xla_backend_optimization_level=0")  # the user's flags are kept
-    assert flags == f"--xla_backend_optimization_level=0 --{FLAG}=false" and not wrapped
+    assert flags == "--xla_backend_optimization_level=0" and not wrapped
 
 
 @needs_tested_jaxlib
@@ -63,7 +66,8 @@ def test_a_flag_the_user_named_is_left_alone():
 def test_nothing_is_set_for_an_untried_jaxlib(monkeypatch):
     monkeypatch.setattr(xla_flags, "_jaxlib_version", lambda: (99, 0))
     environ = {"XLA_FLAGS": "--xla_backend_optimization_level=0"}
-    assert xla_flags.configure(environ) == []
+    with xla_flags.applied(environ) as added:
+        assert added == [] and environ == {"XLA_FLAGS": "--xla_backend_optimization_level=0"}
     assert environ == {"XLA_FLAGS": "--xla_backend_optimization_level=0"}
 
 
@@ -73,7 +77,24 @@ def test_nothing_is_set_once_the_backends_exist(monkeypatch):
     jax.devices()  # this process's client exists: XLA has read its flags
     monkeypatch.setattr(xla_flags, "_jaxlib_version", lambda: xla_flags.TESTED_JAXLIB[0])
     environ: dict = {}
-    assert xla_flags.configure(environ) == [] and environ == {}
+    with xla_flags.applied(environ) as added:
+        assert added == [] and environ == {}
+    assert environ == {}
+
+
+def test_the_flag_is_set_inside_and_the_variable_restored_after(monkeypatch):
+    from jax._src import xla_bridge
+
+    monkeypatch.setattr(xla_flags, "_jaxlib_version", lambda: xla_flags.TESTED_JAXLIB[0])
+    monkeypatch.setattr(xla_bridge, "backends_are_initialized", lambda: False)
+    for before in ({}, {"XLA_FLAGS": "--xla_backend_optimization_level=0"}):
+        environ = dict(before)
+        with xla_flags.applied(environ) as added:  # (this process's client exists already)
+            assert added == [f"--{FLAG}=false"]
+            assert environ["XLA_FLAGS"].split() == before.get("XLA_FLAGS", "").split() + added
+        assert environ == before
+        environ = {"XLA_FLAGS": f"--{FLAG}=true"}  # named by the user: left alone
+        assert xla_flags.flags_to_add(environ) == []
 
 
 def test_jaxlib_version_is_major_minor():
