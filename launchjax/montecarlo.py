@@ -684,13 +684,8 @@ class MonteCarlo:
         if workers == 1 or len(pending) <= 1:
             for k, start, stop in pending:
                 t = time.perf_counter()
-                yield (
-                    k,
-                    start,
-                    stop,
-                    self.run_indices(np.arange(start, stop), chunk),
-                    (time.perf_counter() - t),
-                )
+                cols = self.run_indices(np.arange(start, stop), chunk)
+                yield k, start, stop, cols, time.perf_counter() - t
             return
         import concurrent.futures
         import multiprocessing

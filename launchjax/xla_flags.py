@@ -48,14 +48,10 @@ TESTED_JAXLIB = ((0, 10),)
 
 
 def _jaxlib_version() -> tuple[int, ...]:
-    from importlib.metadata import PackageNotFoundError, version
+    import jaxlib  # imported with jax already
 
-    try:
-        text = version("jaxlib")
-    except PackageNotFoundError:
-        return ()
     parts = []
-    for piece in text.split(".")[:2]:
+    for piece in jaxlib.__version__.split(".")[:2]:
         digits = "".join(c for c in piece if c.isdigit())
         parts.append(int(digits) if digits else 0)
     return tuple(parts)
