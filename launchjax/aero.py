@@ -42,6 +42,7 @@ from launchjax.numerics import (
     safe_atan2,
     safe_norm,
     safe_normalize,
+    searchsorted,
 )
 
 __all__ = [
@@ -325,7 +326,7 @@ def _trilinear(x, knots, tables):
     idx, wts = [], []
     for xi, kn in zip(x, knots):
         xc = jnp.clip(xi, kn[0], kn[-1])
-        i = jnp.clip(jnp.searchsorted(kn, xc, side="right") - 1, 0, kn.shape[0] - 2)
+        i = jnp.clip(searchsorted(kn, xc, side="right") - 1, 0, kn.shape[0] - 2)
         idx.append(i)
         wts.append((xc - kn[i]) / (kn[i + 1] - kn[i]))
     out = 0.0

@@ -66,7 +66,7 @@ from launchjax.constants import (
     US76_R_STAR,
     US76_T0,
 )
-from launchjax.numerics import check_positive, interp1d, require_x64
+from launchjax.numerics import check_positive, interp1d, require_x64, searchsorted
 
 __all__ = [
     "AtmosphereState",
@@ -141,7 +141,7 @@ def _lower(z: Array) -> tuple[Array, Array, Array, Array]:
     """US76 layer model for geometric z in [-5, 86] km: (T, T_M, p, rho)."""
     h_b, l_b = jnp.asarray(_H_B), jnp.asarray(_L_B)
     geo = US76_R0 * z / (US76_R0 + z)
-    i = jnp.clip(jnp.searchsorted(h_b, geo, side="right") - 1, 0, len(_H_B) - 1)
+    i = jnp.clip(searchsorted(h_b, geo, side="right") - 1, 0, len(_H_B) - 1)
     hb, lb, tb, pb = h_b[i], l_b[i], jnp.asarray(_T_B)[i], jnp.asarray(_P_B)[i]
     t_m = tb + lb * (geo - hb)
     iso = lb == 0.0
@@ -166,7 +166,7 @@ def _thermosphere_temperature(z: Array) -> Array:
 def _hermite(z: Array, table: np.ndarray) -> Array:
     """Cubic Hermite interpolation of per-interval (y0, y1, dy0, dy1) rows over _ZK."""
     zk = jnp.asarray(_ZK)
-    i = jnp.clip(jnp.searchsorted(zk, z, side="right") - 1, 0, zk.shape[0] - 2)
+    i = jnp.clip(searchsorted(zk, z, side="right") - 1, 0, zk.shape[0] - 2)
     z0, dz = zk[i], zk[i + 1] - zk[i]
     s = (z - z0) / dz
     y0, y1, d0, d1 = (jnp.asarray(table[:, k])[i] for k in range(4))

@@ -46,6 +46,7 @@ from launchjax.numerics import (
     check_shape,
     interp1d,
     is_concrete,
+    searchsorted,
 )
 
 __all__ = ["EngError", "EngData", "read_eng", "SolidMotor"]
@@ -321,7 +322,7 @@ class SolidMotor(eqx.Module):
         cumulative = jnp.concatenate(
             [jnp.zeros(1), jnp.cumsum(0.5 * (self.thrusts[1:] + self.thrusts[:-1]) * dt)]
         )
-        k = jnp.clip(jnp.searchsorted(self.times, t, side="right") - 1, 0, dt.shape[0] - 1)
+        k = jnp.clip(searchsorted(self.times, t, side="right") - 1, 0, dt.shape[0] - 1)
         tau = t - self.times[k]
         slope = (self.thrusts[k + 1] - self.thrusts[k]) / dt[k]
         return cumulative[k] + self.thrusts[k] * tau + 0.5 * slope * tau**2

@@ -21,6 +21,7 @@ __all__ = [
     "safe_normalize",
     "safe_sqrt",
     "safe_atan2",
+    "searchsorted",
     "interp1d",
     "interp_table",
     "smooth_clip",
@@ -78,6 +79,25 @@ def solve3(a: ArrayLike, b: ArrayLike) -> Array:
     return (c0 * b[0] + c1 * b[1] + c2 * b[2]) / jnp.dot(a[0], c0)
 
 
+COMPARE_ALL_MAX = 4096
+"""Tables up to this many knots are searched by comparing against every knot."""
+
+
+def searchsorted(knots: ArrayLike, x: ArrayLike, side: str = "right") -> Array:
+    """`jnp.searchsorted(knots, x, side)`, by comparison with every knot for tables of up to
+    `COMPARE_ALL_MAX` knots (a binary search above).
+
+    JAX's default binary search is a `while` loop of log2(n) iterations. On XLA's CPU
+    runtime, every iteration launches its own small kernels, and the run time of launchjax's
+    vector field is dominated by such launches. Comparing against every knot is one fused
+    kernel. The Falcon 9 vector field had nine of these loops (aerodynamic, atmosphere,
+    schedule and thrust tables).
+    """
+    knots, x = jnp.asarray(knots), jnp.asarray(x)
+    method = "compare_all" if knots.shape[0] <= COMPARE_ALL_MAX else "scan"
+    return jnp.searchsorted(knots, x, side=side, method=method)
+
+
 def interp1d(x: ArrayLike, xp: ArrayLike, fp: ArrayLike, smoothing: float = 0.0) -> Array:
     """Linear interpolation of fp(xp) at x, clamped to the end values outside [xp0, xpN].
 
@@ -95,7 +115,7 @@ def interp1d(x: ArrayLike, xp: ArrayLike, fp: ArrayLike, smoothing: float = 0.0)
     x, xp, fp = jnp.asarray(x), jnp.asarray(xp), jnp.asarray(fp)
     n = xp.shape[0]
     xc = jnp.clip(x, xp[0], xp[-1])
-    idx = jnp.clip(jnp.searchsorted(xp, xc, side="right") - 1, 0, n - 2)
+    idx = jnp.clip(searchsorted(xp, xc, side="right") - 1, 0, n - 2)
     x0, x1 = xp[idx], xp[idx + 1]
     w = (xc - x0) / (x1 - x0)
     w = w.reshape(w.shape + (1,) * (fp.ndim - 1))
@@ -120,7 +140,7 @@ def interp_table(x: ArrayLike, y: ArrayLike, xp: ArrayLike, yp: ArrayLike, fp: A
 
     def locate(v, knots):
         vc = jnp.clip(v, knots[0], knots[-1])
-        i = jnp.clip(jnp.searchsorted(knots, vc, side="right") - 1, 0, knots.shape[0] - 2)
+        i = jnp.clip(searchsorted(knots, vc, side="right") - 1, 0, knots.shape[0] - 2)
         return i, (vc - knots[i]) / (knots[i + 1] - knots[i])
 
     i, u = locate(x, xp)
