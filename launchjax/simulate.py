@@ -15,7 +15,9 @@ ECI position (~6.4e6 m) is controlled in metres, not relative to its magnitude.
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import diffrax
 import equinox as eqx
@@ -153,8 +155,9 @@ def simulate(
     t1 = jnp.asarray(t1, dtype=float)
     ts = jnp.linspace(t0, t1, 201) if ts is None else jnp.asarray(ts, dtype=float)
 
+    flat = _Flat.of(y0)
     if dt is None:
-        controller = diffrax.PIDController(rtol=0.0, atol=1.0, norm=tolerance.norm)
+        controller = diffrax.PIDController(rtol=0.0, atol=1.0, norm=_FlatNorm(tolerance, flat))
     else:
         controller = diffrax.ConstantStepSize()
         dt0 = dt
@@ -176,9 +179,9 @@ def simulate(
     n_events = len(events)
     terminal = jnp.array([e.terminal for e in events], dtype=bool)
     n_segments = n_phases + sum(not e.terminal for e in events)
-    event = _diffrax_event(events, phased=n_phases > 1)
+    event = _diffrax_event(events, phased=n_phases > 1, flat=flat)
     solver_obj = SOLVERS[solver]()
-    term = diffrax.ODETerm(traced_once(vector_field))
+    term = diffrax.ODETerm(traced_once(_FlatField(vector_field, flat)))
 
     def segment(carry, _):
         t_start, y, phase, t_phase, fired, done, ev_t, ev_y, ph_t, ph_y, status = carry
@@ -201,7 +204,7 @@ def simulate(
             t_begin,
             t1,
             dt0,
-            y,
+            flat.flatten(y),
             args=args,
             saveat=saveat,
             stepsize_controller=controller,
@@ -211,7 +214,7 @@ def simulate(
             adjoint=adjoint,
         )
         t_end = sol.ts[1][0]
-        y_end = jax.tree.map(lambda a: a[0], sol.ys[1])
+        y_end = flat.unflatten(sol.ys[1][0])
         masks = [jnp.asarray(m) & ~done for m in sol.event_mask] if event else []
         phase_ended = masks[0] if n_phases > 1 else jnp.asarray(False)
         mask = jnp.stack(masks[n_phases > 1 :]) if n_events else jnp.zeros((0,), dtype=bool)
@@ -232,7 +235,8 @@ def simulate(
         ok = diffrax.is_okay(sol.result) & (seg_status != FlightStatus.nonfinite.value)
         new_done = done | jnp.any(mask & terminal) | (t_end >= t1) | ~ok
         status = jnp.where(done, status, seg_status)
-        out = (sol.ys[0], t_begin, t_end, ~done, phase, sol.stats["num_steps"] * ~done)
+        ys = flat.unflatten(sol.ys[0])
+        out = (ys, t_begin, t_end, ~done, phase, sol.stats["num_steps"] * ~done)
         carry = (
             jnp.where(done, t_start, t_end),
             _select(done, y, y_next),
@@ -304,6 +308,62 @@ def simulate(
         vehicle=vehicle,
         env=env,
     )
+
+
+class _Flat(eqx.Module):
+    """The layout of a state PyTree as one vector, the form the solver integrates.
+
+    diffrax applies each of its operations on the state (a stage's combination, the error
+    estimate and its norm, interpolation at the output times) leaf by leaf: on XLA's CPU
+    runtime each is a kernel launch per leaf, and a launch costs more than the arithmetic
+    on a few numbers. With the state as one vector each is one launch.
+    """
+
+    treedef: Any = eqx.field(static=True)
+    shapes: tuple = eqx.field(static=True)
+
+    @classmethod
+    def of(cls, tree) -> _Flat:
+        leaves, treedef = jax.tree.flatten(tree)
+        for leaf in leaves:
+            if not jnp.issubdtype(jnp.result_type(leaf), jnp.floating):
+                kind = jnp.result_type(leaf)
+                raise ValueError(f"state leaves must be floating point, got {kind}")
+        return cls(treedef, tuple(jnp.shape(leaf) for leaf in leaves))
+
+    def flatten(self, tree):
+        leaves = jax.tree.leaves(tree)
+        return jnp.concatenate([jnp.ravel(jnp.asarray(leaf, dtype=float)) for leaf in leaves])
+
+    def unflatten(self, vector):
+        """The PyTree of `vector` (shape (..., n): leading axes are kept on every leaf)."""
+        lead = vector.shape[:-1]
+        leaves, start = [], 0
+        for shape in self.shapes:
+            size = math.prod(shape)
+            leaves.append(vector[..., start : start + size].reshape(lead + shape))
+            start += size
+        return jax.tree.unflatten(self.treedef, leaves)
+
+
+class _FlatField(eqx.Module):
+    """A vector field of state PyTrees as one of flat states (`_Flat`)."""
+
+    field: Callable = eqx.field(static=True)
+    flat: _Flat
+
+    def __call__(self, t, y, args):
+        return self.flat.flatten(self.field(t, self.flat.unflatten(y), args))
+
+
+class _FlatNorm(eqx.Module):
+    """`Tolerance.norm` of a flat state's error."""
+
+    tolerance: Tolerance
+    flat: _Flat
+
+    def __call__(self, err):
+        return self.tolerance.norm(self.flat.unflatten(err))
 
 
 @functools.cache
@@ -465,8 +525,9 @@ class _EventRootFinder(optx.AbstractRootFinder):
         return y, aux, {}
 
 
-def _diffrax_event(events, phased: bool):
-    """One diffrax Event: [phase end (if phased)] + the user events, fired ones masked."""
+def _diffrax_event(events, phased: bool, flat: _Flat):
+    """One diffrax Event: [phase end (if phased)] + the user events, fired ones masked; the
+    solver's state is the flat vector of `flat`."""
 
     def diag_at(t, y, args):
         vehicle, env, phase = args[0], args[1], args[2]
@@ -474,11 +535,13 @@ def _diffrax_event(events, phased: bool):
 
     def phase_end(t, y, args, **kwargs):
         vehicle, phase, t_phase = args[0], args[2], args[3]
+        y = flat.unflatten(y)
         return vehicle.phase_end(phase, t, y, diag_at(t, y, args), t_phase)
 
     def make(k, ev):
         def cond(t, y, args, **kwargs):
             fired = args[4]
+            y = flat.unflatten(y)
             return jnp.where(fired[k], 1.0, ev.condition(t, y, diag_at(t, y, args)))
 
         return cond

@@ -443,3 +443,35 @@ def test_event_root_finder_time_derivative_is_the_implicit_one():
 
     assert float(root(2.0)) == pytest.approx(np.sqrt(2.0), abs=1e-10)
     assert float(jax.grad(root)(2.0)) == pytest.approx(0.5 / np.sqrt(2.0), rel=1e-9)
+
+
+def test_flat_state_layout_round_trips_with_leading_axes():
+    """The solver integrates the state as one vector: flattening and unflattening (also of a
+    stack of saved states, leading axes kept) returns every leaf, an extra PyTree included."""
+    from launchjax.simulate import _Flat
+
+    y = FlightState(
+        r_i=jnp.arange(3.0),
+        v_i=jnp.arange(3.0, 6.0),
+        q_ib=jnp.arange(6.0, 10.0),
+        w_b=jnp.arange(10.0, 13.0),
+        m=jnp.asarray(13.0),
+        extra={"a": jnp.arange(14.0, 20.0).reshape(2, 3), "b": jnp.zeros(0)},
+    )
+    flat = _Flat.of(y)
+    vector = flat.flatten(y)
+    np.testing.assert_array_equal(vector, np.arange(20.0))
+    back = flat.unflatten(vector)
+    assert jax.tree.structure(back) == jax.tree.structure(y)
+    for a, b in zip(jax.tree.leaves(back), jax.tree.leaves(y)):
+        np.testing.assert_array_equal(a, b)
+    stacked = flat.unflatten(jnp.stack([vector, vector + 1.0]))
+    assert stacked.extra["a"].shape == (2, 2, 3)
+    np.testing.assert_array_equal(stacked.m, [13.0, 14.0])
+
+
+def test_flat_state_rejects_integer_leaves():
+    from launchjax.simulate import _Flat
+
+    with pytest.raises(ValueError, match="floating point"):
+        _Flat.of({"count": jnp.zeros(2, dtype=int)})
