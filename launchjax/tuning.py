@@ -331,8 +331,13 @@ class Tuner:
 
     def _value_and_grad(self, u, indices):
         if self.adjoint == "forward":
-            value = self._loss_fn(u, indices)
-            grad = jax.jacfwd(lambda u: self._loss_fn(u, indices))(u)
+            # The loss comes out of the same pass as its tangents (jacfwd's aux): a separate
+            # call would fly the flight once more (XLA does not merge the two solves).
+            def loss_twice(u):
+                value = self._loss_fn(u, indices)
+                return value, value
+
+            grad, value = jax.jacfwd(loss_twice, has_aux=True)(u)
             return value, grad
         return jax.value_and_grad(self._loss_fn)(u, indices)
 
