@@ -11,6 +11,8 @@ so the same constructor runs inside `jit`/`vmap` without host callbacks.
 
 from __future__ import annotations
 
+import math
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -79,23 +81,50 @@ def solve3(a: ArrayLike, b: ArrayLike) -> Array:
     return (c0 * b[0] + c1 * b[1] + c2 * b[2]) / jnp.dot(a[0], c0)
 
 
-COMPARE_ALL_MAX = 4096
-"""Tables up to this many knots are searched by comparing against every knot."""
+COMPARE_ALL_MAX = 64
+"""Tables up to this many knots are searched by comparing against every knot; larger ones in
+two levels (blocks of ~sqrt(n) knots, then the knots of one block)."""
 
 
 def searchsorted(knots: ArrayLike, x: ArrayLike, side: str = "right") -> Array:
-    """`jnp.searchsorted(knots, x, side)`, by comparison with every knot for tables of up to
-    `COMPARE_ALL_MAX` knots (a binary search above).
+    """`jnp.searchsorted(knots, x, side)` (knots sorted, 1-D) without a loop.
 
     JAX's default binary search is a `while` loop of log2(n) iterations. On XLA's CPU
-    runtime, every iteration launches its own small kernels, and the run time of launchjax's
-    vector field is dominated by such launches. Comparing against every knot is one fused
-    kernel. The Falcon 9 vector field had nine of these loops (aerodynamic, atmosphere,
-    schedule and thrust tables).
+    runtime every iteration launches its own small kernels, and the run time of launchjax's
+    vector field is dominated by such launches: the Falcon 9 vector field had nine of these
+    loops (aerodynamic, atmosphere, schedule and thrust tables). Here a table of up to
+    `COMPARE_ALL_MAX` knots is compared against every knot (one fused kernel). A larger one
+    (the upper atmosphere's 867) is searched in two levels: the first knot of each block of
+    b ~ sqrt(n) knots, then the b knots of the block found; 2 sqrt(n) comparisons per query,
+    which keeps a vmapped batch's work small too.
     """
     knots, x = jnp.asarray(knots), jnp.asarray(x)
-    method = "compare_all" if knots.shape[0] <= COMPARE_ALL_MAX else "scan"
-    return jnp.searchsorted(knots, x, side=side, method=method)
+    n = knots.shape[0]
+
+    def count(table, v):
+        return jnp.searchsorted(table, v, side=side, method="compare_all")
+
+    if n <= COMPARE_ALL_MAX:
+        return count(knots, x)
+    b = math.isqrt(n - 1) + 1
+    blocks = -(-n // b)
+    # Pads of +inf after the last knot: they compare above every finite query; the count is
+    # clipped to n for x = +inf or NaN, which compare above them too (NaN sorts last).
+    padded = jnp.concatenate([knots, jnp.full(blocks * b - n, jnp.inf, dtype=knots.dtype)])
+    table = padded.reshape(blocks, b)
+    block = jnp.maximum(count(table[:, 0], x) - 1, 0)
+    return jnp.minimum(block * b + _count_rows(table[block], x, side), n)
+
+
+def _count_rows(rows: Array, x: Array, side: str) -> Array:
+    """For each query x[...], the number of entries of its row rows[..., :] below it (`side`
+    "left": < x; "right": <= x), NaN sorting last as in `jnp.searchsorted`."""
+    x = x[..., None]
+    if side == "left":
+        below = (rows < x) | (jnp.isnan(x) & ~jnp.isnan(rows))
+    else:
+        below = (rows <= x) | jnp.isnan(x)
+    return jnp.sum(below, axis=-1)
 
 
 def interp1d(x: ArrayLike, xp: ArrayLike, fp: ArrayLike, smoothing: float = 0.0) -> Array:

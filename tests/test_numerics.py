@@ -88,22 +88,25 @@ def test_safe_atan2_finite_zero_gradient_at_origin():
 # --- searchsorted ----------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("n", [2, 9, N.COMPARE_ALL_MAX, N.COMPARE_ALL_MAX + 1])
+@pytest.mark.parametrize("n", [2, 9, N.COMPARE_ALL_MAX, N.COMPARE_ALL_MAX + 1, 867, 5000])
 @pytest.mark.parametrize("side", ["left", "right"])
 def test_searchsorted_matches_numpy_both_methods(n, side):
-    """Both methods (comparison with every knot up to COMPARE_ALL_MAX knots, binary search
-    above) give numpy's indices, at the knots themselves, between them and outside."""
+    """Both methods (comparison with every knot up to COMPARE_ALL_MAX knots, two levels
+    above) give numpy's indices, at the knots themselves, between them, outside, at +-inf
+    and NaN, also for repeated knots."""
     knots = np.sort(RNG.uniform(-10.0, 10.0, n))
-    x = np.concatenate([knots, RNG.uniform(-12.0, 12.0, 64), [-np.inf, np.inf]])
+    knots[n // 3 : n // 3 + 2] = knots[n // 3]  # a repeated knot (a step in a table)
+    x = np.concatenate([knots, RNG.uniform(-12.0, 12.0, 64), [-np.inf, np.inf, np.nan]])
     got = jax.jit(N.searchsorted, static_argnames="side")(knots, x, side=side)
     np.testing.assert_array_equal(np.asarray(got), np.searchsorted(knots, x, side=side))
 
 
-def test_searchsorted_of_a_small_table_is_a_loop_free_program():
+@pytest.mark.parametrize("n", [12, 867])
+def test_searchsorted_is_a_loop_free_program(n):
     """The reason for the helper: jnp.searchsorted's default binary search compiles to a
-    `while` loop (kernel launches per iteration on XLA's CPU runtime); a small table's
-    lookup compiles to none."""
-    knots, x = jnp.linspace(0.0, 1.0, 12), jnp.asarray(0.3)
+    `while` loop (kernel launches per iteration on XLA's CPU runtime); the helper's lookup,
+    of a small table or a large one, compiles to none."""
+    knots, x = jnp.linspace(0.0, 1.0, n), jnp.asarray(0.3)
     ours = jax.jit(N.searchsorted).lower(knots, x).compile().as_text()
     default = jax.jit(jnp.searchsorted).lower(knots, x).compile().as_text()
     assert " while(" in default
