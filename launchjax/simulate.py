@@ -324,11 +324,12 @@ class _Flat(eqx.Module):
 
     @classmethod
     def of(cls, tree) -> _Flat:
+        for path, leaf in jax.tree_util.tree_flatten_with_path(tree)[0]:
+            kind = jnp.result_type(leaf)
+            if not jnp.issubdtype(kind, jnp.floating):
+                name = f"y0{jax.tree_util.keystr(path)}"
+                raise ValueError(f"{name}: state leaves must be floating point, got {kind}")
         leaves, treedef = jax.tree.flatten(tree)
-        for leaf in leaves:
-            if not jnp.issubdtype(jnp.result_type(leaf), jnp.floating):
-                kind = jnp.result_type(leaf)
-                raise ValueError(f"state leaves must be floating point, got {kind}")
         return cls(treedef, tuple(jnp.shape(leaf) for leaf in leaves))
 
     def flatten(self, tree):

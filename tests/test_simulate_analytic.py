@@ -473,5 +473,5 @@ def test_flat_state_layout_round_trips_with_leading_axes():
 def test_flat_state_rejects_integer_leaves():
     from launchjax.simulate import _Flat
 
-    with pytest.raises(ValueError, match="floating point"):
+    with pytest.raises(ValueError, match=r"y0\['count'\]: state leaves must be floating point"):
         _Flat.of({"count": jnp.zeros(2, dtype=int)})
