@@ -10,6 +10,7 @@ and speed effects are measured in the module's docstring and the benchmarks, not
 
 from __future__ import annotations
 
+import ast
 import os
 import pathlib
 import subprocess
@@ -46,7 +47,7 @@ def _probe(xla: str | None) -> tuple[str | None, bool]:
     )
     assert proc.returncode == 0, proc.stderr
     flags, wrapped = proc.stdout.rsplit(" ", 1)
-    return eval(flags), wrapped.strip() == "True"  # a repr'd str
+    return ast.literal_eval(flags), wrapped.strip() == "True"  # a repr'd str (or None)
 
 
 @needs_tested_jaxlib
