@@ -113,18 +113,9 @@ def searchsorted(knots: ArrayLike, x: ArrayLike, side: str = "right") -> Array:
     padded = jnp.concatenate([knots, jnp.full(blocks * b - n, jnp.inf, dtype=knots.dtype)])
     table = padded.reshape(blocks, b)
     block = jnp.maximum(count(table[:, 0], x) - 1, 0)
-    return jnp.minimum(block * b + _count_rows(table[block], x, side), n)
-
-
-def _count_rows(rows: Array, x: Array, side: str) -> Array:
-    """For each query x[...], the number of entries of its row rows[..., :] below it (`side`
-    "left": < x; "right": <= x), NaN sorting last as in `jnp.searchsorted`."""
-    x = x[..., None]
-    if side == "left":
-        below = (rows < x) | (jnp.isnan(x) & ~jnp.isnan(rows))
-    else:
-        below = (rows <= x) | jnp.isnan(x)
-    return jnp.sum(below, axis=-1)
+    # Each query against its own block's knots (jnp.searchsorted's comparisons, per query).
+    within = jnp.vectorize(count, signature="(b),()->()")(table[block], x)
+    return jnp.minimum(block * b + within, n)
 
 
 def interp1d(x: ArrayLike, xp: ArrayLike, fp: ArrayLike, smoothing: float = 0.0) -> Array:
