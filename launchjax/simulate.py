@@ -324,13 +324,13 @@ class _Flat(eqx.Module):
 
     @classmethod
     def of(cls, tree) -> _Flat:
-        for path, leaf in jax.tree_util.tree_flatten_with_path(tree)[0]:
+        with_paths, treedef = jax.tree_util.tree_flatten_with_path(tree)
+        for path, leaf in with_paths:
             kind = jnp.result_type(leaf)
             if not jnp.issubdtype(kind, jnp.floating):
                 name = f"y0{jax.tree_util.keystr(path)}"
                 raise ValueError(f"{name}: state leaves must be floating point, got {kind}")
-        leaves, treedef = jax.tree.flatten(tree)
-        return cls(treedef, tuple(jnp.shape(leaf) for leaf in leaves))
+        return cls(treedef, tuple(jnp.shape(leaf) for _, leaf in with_paths))
 
     def flatten(self, tree):
         leaves = jax.tree.leaves(tree)
