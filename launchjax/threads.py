@@ -26,10 +26,17 @@ from __future__ import annotations
 
 import os
 
-__all__ = ["configure", "ENV_VAR"]
+__all__ = ["configure", "backends_exist", "ENV_VAR"]
 
 ENV_VAR = "LAUNCHJAX_CPU_THREADS"
 DEFAULT_THREADS = 1
+
+
+def backends_exist() -> bool:
+    """Whether JAX has made its backends (the CPU client among them) in this process."""
+    from jax._src import xla_bridge  # the public API cannot tell whether the client exists
+
+    return xla_bridge.backends_are_initialized()
 
 
 def _requested(threads) -> int:
@@ -71,9 +78,7 @@ def configure(threads: int | None = None) -> int | None:
     threads = _requested(threads)
     if threads == 0 or not hasattr(os, "sched_setaffinity"):
         return None
-    from jax._src import xla_bridge  # the public API cannot tell whether the client exists
-
-    if xla_bridge.backends_are_initialized():
+    if backends_exist():
         return None
     cpus = os.sched_getaffinity(0)
     if threads >= len(cpus):

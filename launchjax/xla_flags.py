@@ -63,9 +63,9 @@ def flags_to_add(environ=None) -> list[str]:
     environ = os.environ if environ is None else environ
     if _jaxlib_version() not in TESTED_JAXLIB:
         return []
-    from jax._src import xla_bridge  # the public API cannot tell whether a client exists
+    from launchjax.threads import backends_exist
 
-    if xla_bridge.backends_are_initialized():
+    if backends_exist():
         return []
     current = environ.get("XLA_FLAGS", "")
     return [f"--{name}={value}" for name, value in FLAGS.items() if name not in current]
