@@ -8,21 +8,24 @@ run time, solver steps and vector-field evaluations, per built-in scenario.
 Per scenario, two fresh Python processes share a new, empty compilation-cache directory
 (`launchjax.enable_compilation_cache`, as `launchjax run` does):
 
-1. cold: import launchjax, load the scenario, trace and lower `jax.jit(scenario.simulate)`,
-   compile it (XLA; the executable is written to the cache), fly once, then `--repeats` timed
-   warm flights (median); then, unless `--no-count`, fly once more with a vector field that
-   counts its calls (a separate program with a host callback, never cached and not timed).
-2. warm cache: the same in a new process, whose compilation is a cache load.
+1. cold: import launchjax, load the scenario, fly it once with `scenario.simulate()` (what
+   `launchjax run` does: trace, lower and store the program (`launchjax.programs`), compile it
+   (XLA; the executable is written to the cache), run), then `--repeats` timed warm flights
+   of `scenario.simulate()` (median); then, unless `--no-count`, fly once more with a vector
+   field that counts its calls (a separate program with a host callback, never cached and not
+   timed).
+2. warm cache: the same in a new process, which loads the stored program and the executable.
 
-Per process: `import_s`, `load_s`, `lower_s` (trace + lower, never cached), `xla_compile_s`
-(compile or cache load), their CPU times `lower_cpu_s` and `xla_compile_cpu_s` (less disturbed
-by other jobs on the machine), `first_run_s`, and `start_s`, the wall time from launching the
-process to the first flight's result (what `launchjax run` waits before it can write anything),
-plus the persistent-cache hits and misses of the flight's compilation. `compile_s` = `lower_s` +
-`xla_compile_s` of the cold process (the field the earlier versions of this script reported).
-Prints one JSON line per scenario and a table; the issue's targets (warm flight <= 5 ms, cold
-compile <= 10 s, warm-cache start <= 2 s) are reported, not asserted. `--smoke` (for the tests:
-the smallest run that exercises the script): NESC 06, 3 repeats, evaluations not counted.
+Per process: `import_s`, `load_s`, `program` ("stored": traced and stored; "loaded": read
+from the store; "traced": not storable), `first_flight_s` (the first flight's wall time, with
+its CPU time `first_flight_cpu_s`) and, within it, `lower_s` (tracing and lowering) and
+`xla_compile_s` (compile or cache load) as JAX's `jax.monitoring` duration events give them;
+`start_s`, the wall time from launching the process to the first flight's result (what
+`launchjax run` waits before it can write anything), plus the persistent-cache hits and misses
+of the first flight. `compile_s` = `lower_s` + `xla_compile_s` of the cold process. Prints one
+JSON line per scenario and a table; the issue's targets (warm flight <= 5 ms, cold compile
+<= 10 s, warm-cache start <= 2 s) are reported, not asserted. `--smoke` (for the tests: the
+smallest run that exercises the script): NESC 06, 3 repeats, evaluations not counted.
 """
 
 from __future__ import annotations
@@ -97,6 +100,26 @@ def count_evaluations(scenario) -> int:
     return calls[0]
 
 
+def _durations():
+    """Seconds JAX spends tracing, lowering and compiling (XLA, or loading from the cache),
+    summed from its `jax.monitoring` duration events."""
+    import jax
+
+    kinds = {
+        "/jax/core/compile/jaxpr_trace_duration": "trace",
+        "/jax/core/compile/jaxpr_to_mlir_module_duration": "lower",
+        "/jax/core/compile/backend_compile_duration": "xla",
+    }
+    totals = dict.fromkeys(kinds.values(), 0.0)
+
+    def listen(event, duration, **kwargs):
+        if event in kinds:
+            totals[kinds[event]] += duration
+
+    jax.monitoring.register_event_duration_secs_listener(listen)
+    return totals
+
+
 def measure_process(name: str, repeats: int, count: bool, launched: float) -> dict:
     """One process's measurement (run by `--child`): see the module docstring."""
     start = time.perf_counter()
@@ -107,35 +130,33 @@ def measure_process(name: str, repeats: int, count: bool, launched: float) -> di
     import jax
 
     from benchmarks._common import machine, time_calls
+    from launchjax import programs
     from launchjax.cli import builtin_scenarios
 
     events = _cache_events()
     start = time.perf_counter()
     scenario = launchjax.load_scenario(builtin_scenarios()[name])
     load_s = time.perf_counter() - start
+    args = (scenario.vehicle, scenario.env, scenario.y0)
+    key = programs.program_key("simulate", args, scenario.options())
+    stored = key is not None and (programs.store_dir() / f"{key}.jaxexport").is_file()
+    durations, before = _durations(), dict(events)
     start, cpu = time.perf_counter(), time.process_time()
-    lowered = jax.jit(scenario.simulate).lower(scenario.y0)
-    lower_s, lower_cpu_s = time.perf_counter() - start, time.process_time() - cpu
-    before = dict(events)
-    start, cpu = time.perf_counter(), time.process_time()
-    compiled = lowered.compile()
-    xla_compile_s, xla_cpu_s = time.perf_counter() - start, time.process_time() - cpu
-    start = time.perf_counter()
-    traj = jax.block_until_ready(compiled(scenario.y0))
-    first_run_s = time.perf_counter() - start
+    traj = jax.block_until_ready(scenario.simulate())  # what `launchjax run` does
+    first_flight_s, first_flight_cpu_s = time.perf_counter() - start, time.process_time() - cpu
     start_s = time.time() - launched
     record = {
         "import_s": import_s,
         "load_s": load_s,
-        "lower_s": lower_s,
-        "xla_compile_s": xla_compile_s,
-        "lower_cpu_s": lower_cpu_s,
-        "xla_compile_cpu_s": xla_cpu_s,
-        "first_run_s": first_run_s,
+        "program": "loaded" if stored else ("stored" if key is not None else "traced"),
+        "lower_s": durations["trace"] + durations["lower"],
+        "xla_compile_s": durations["xla"],
+        "first_flight_s": first_flight_s,
+        "first_flight_cpu_s": first_flight_cpu_s,
         "start_s": start_s,
         "cache_hits": events["hits"] - before["hits"],
         "cache_misses": events["misses"] - before["misses"],
-        **time_calls(compiled, scenario.y0, repeats=repeats),
+        **time_calls(scenario.simulate, repeats=repeats),
         "solver": scenario.solver,
         "solver_steps": int(traj.num_steps),
         "status": traj.status_name(),

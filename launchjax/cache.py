@@ -3,8 +3,10 @@
 XLA compilation dominates the first flight of a process (seconds), and a process forgets it
 when it exits. JAX can store compiled executables on disk, keyed by the lowered program, the
 compile options, the device and the JAX/jaxlib versions, so that a later process lowering the
-same program loads the executable instead of compiling it. Only the XLA compilation is saved:
-tracing and lowering (Python) are paid again in every process.
+same program loads the executable instead of compiling it. JAX saves only the XLA
+compilation: tracing and lowering (Python) are paid again in every process, except for the
+flights of `Scenario.simulate` (and `launchjax run`), whose lowered programs launchjax keeps
+beside the executables (`launchjax.programs`).
 
     import launchjax
     launchjax.enable_compilation_cache()      # ~/.cache/launchjax/jax, or $LAUNCHJAX_CACHE_DIR

@@ -41,7 +41,7 @@ from collections.abc import Callable
 import equinox as eqx
 import numpy as np
 
-from launchjax import aero, atmosphere, gravity, wind
+from launchjax import aero, atmosphere, gravity, programs, wind
 from launchjax._toml import ScenarioError
 from launchjax._toml import Table as _Table
 from launchjax.constants import DEG, NESC_J2, NESC_MU, NESC_OMEGA, WGS84_A, WGS84_MU, WGS84_OMEGA
@@ -90,9 +90,17 @@ class Scenario:
         )
 
     def simulate(self, y0: FlightState | None = None, **overrides) -> Trajectory:
-        """Run the flight from `y0` (default the scenario's); keyword overrides go to `simulate`."""
+        """Run the flight from `y0` (default the scenario's); keyword overrides go to `simulate`.
+
+        Compiled once per scenario structure. While the compilation cache is on, the lowered
+        program is also kept on disk, so that another process flying a scenario of the same
+        structure skips tracing it (`launchjax.programs`).
+        """
         kwargs = self.options() | overrides
-        return _simulate_jit(self.vehicle, self.env, self.y0 if y0 is None else y0, **kwargs)
+        y0 = self.y0 if y0 is None else y0
+        return programs.call(
+            "simulate", simulate, _simulate_jit, self.vehicle, self.env, y0, **kwargs
+        )
 
 
 _simulate_jit = eqx.filter_jit(simulate)

@@ -1,0 +1,253 @@
+"""Lowered programs kept on disk: a second process runs a flight without tracing it again.
+
+JAX's persistent compilation cache (`launchjax.cache`) keeps the XLA executable, but a process
+can look it up only with the lowered program in hand, and tracing and lowering launchjax's
+flight (Python: diffrax's solve, the vehicle's models, the events) is the larger part of a
+warm start: 3.6 of 7.1 s for the Falcon 9 ascent on the 2-core VM of 2026-12-14, against 0.4 s
+to rebuild the call from a stored program. So, while the compilation cache is on,
+`Scenario.simulate` (and the `launchjax run` command) keep each flight's lowered program
+(`jax.export`, serialised StableHLO) in ``programs/`` inside the cache directory, named by a
+digest of everything that the program depends on:
+
+- the structure of the arguments with every value that is not an array (the numbers and
+  names in the models' static fields and Python scalars, which tracing bakes into the
+  program), and the shape and dtype of each array (arrays are the program's inputs);
+- the source of launchjax itself (every ``.py`` and ``.npz`` file of the package);
+- the versions of JAX, jaxlib, diffrax, equinox, lineax and optimistix, the JAX settings
+  that change tracing (x64, dtype promotion, default matmul precision), ``EQX_ON_ERROR``, and
+  the platform.
+
+A program is stored only when the arguments hold launchjax's own models and plain values: a
+model class of your own could change without the digest seeing it (its file is not part of
+it), so such a flight is traced in every process as before. The same goes for arguments that
+are traced (under `jax.jit`, `vmap`, `grad`: the caller's program is being traced anyway) and
+static values whose text does not identify them (an object printed with its address). Any
+failure to export, read or write a program falls back to tracing. Deleting ``programs/`` (or
+the cache directory) empties the store.
+
+Each stored program is two files: the serialised program and, in a pickle, the structure of its
+output. Loading a pickle runs code, as loading JAX's executables does: keep the cache
+directory private (it is created with mode 0700, see `launchjax.cache`).
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import importlib.metadata
+import os
+import pathlib
+import pickle
+import re
+import warnings
+from collections.abc import Callable
+from typing import Any
+
+import equinox as eqx
+import jax
+
+from launchjax.cache import error_checks_cached
+
+__all__ = ["call", "store_dir", "program_key"]
+
+_SUBDIR = "programs"
+_PACKAGES = ("jax", "jaxlib", "diffrax", "equinox", "lineax", "optimistix")
+_PLAIN = (str, int, float, bool, complex, type(None))
+"""Types of static leaves whose repr identifies their value exactly."""
+_ADDRESS = re.compile(r" at 0x[0-9a-fA-F]+")
+_OWN_MODULES = ("launchjax.", "builtins")
+
+
+def store_dir() -> pathlib.Path | None:
+    """Where lowered programs are kept: ``programs/`` in JAX's compilation cache directory
+    (`launchjax.enable_compilation_cache`), or None while that cache is off or cannot hold
+    launchjax's programs (``EQX_ON_ERROR=raise``: see `launchjax.cache`)."""
+    directory = jax.config.jax_compilation_cache_dir
+    if not directory or not error_checks_cached():  # host callbacks: neither is cached
+        return None
+    return pathlib.Path(directory) / _SUBDIR
+
+
+@functools.cache
+def _environment_digest() -> str:
+    """launchjax's source files, the dependencies' versions and the tracing settings."""
+    h = hashlib.sha256()
+    package = pathlib.Path(__file__).resolve().parent
+    for path in sorted(package.rglob("*")):
+        if path.suffix in (".py", ".npz") and path.is_file():
+            h.update(str(path.relative_to(package)).encode())
+            h.update(path.read_bytes())
+    for name in _PACKAGES:
+        try:
+            h.update(f"{name}={importlib.metadata.version(name)}".encode())
+        except importlib.metadata.PackageNotFoundError:
+            h.update(f"{name}=?".encode())
+    config = jax.config
+    settings = (
+        config.jax_enable_x64,
+        config.jax_numpy_dtype_promotion,
+        config.jax_numpy_rank_promotion,
+        config.jax_default_matmul_precision,
+        os.environ.get("EQX_ON_ERROR", "raise"),
+        jax.default_backend(),
+    )
+    h.update(repr(settings).encode())
+    return h.hexdigest()
+
+
+def _own_types(treedef) -> bool:
+    """Whether every node of `treedef` is a container or a class defined in launchjax."""
+    node = treedef.node_data()
+    if node is not None:
+        kind = node[0]
+        module = getattr(kind, "__module__", "")
+        if kind not in (tuple, list, dict) and not module.startswith(_OWN_MODULES):
+            return False
+    return all(_own_types(child) for child in treedef.children())
+
+
+def program_key(name: str, args: tuple, kwargs: dict) -> str | None:
+    """The digest naming the stored program of `name` called with (args, kwargs), or None
+    when those arguments cannot be named safely (see the module docstring)."""
+    leaves, treedef = jax.tree.flatten((args, kwargs))
+    static = [leaf for leaf in leaves if not eqx.is_array(leaf)]
+    if not all(type(leaf) in _PLAIN for leaf in static) or not _own_types(treedef):
+        return None
+    text = repr(treedef)
+    if _ADDRESS.search(text):
+        return None
+    avals = [
+        (leaf.shape, str(leaf.dtype), bool(getattr(leaf, "weak_type", False)))
+        if eqx.is_array(leaf)
+        else repr(leaf)
+        for leaf in leaves
+    ]
+    h = hashlib.sha256(_environment_digest().encode())
+    h.update(name.encode())
+    h.update(text.encode())
+    h.update(repr(avals).encode())
+    return h.hexdigest()[:32]
+
+
+class _Stored:
+    """A program of fixed argument structure: `exported.call` over the arrays of the
+    arguments, its array outputs put back into the output's structure."""
+
+    def __init__(self, compiled: Callable, skeleton: Any, is_array: list[bool]):
+        self.compiled = compiled
+        leaves, self.treedef = jax.tree.flatten(skeleton)  # arrays' places hold 0
+        self.parts = list(zip(is_array, leaves))
+
+    def __call__(self, arrays):
+        out = iter(self.compiled(*arrays))
+        leaves = [next(out) if is_array else value for is_array, value in self.parts]
+        return jax.tree.unflatten(self.treedef, leaves)
+
+
+_LOADED: dict[tuple, _Stored] = {}
+"""The programs loaded in this process, by `_signature`."""
+
+
+def _export(fn: Callable, args: tuple, kwargs: dict) -> tuple[bytes, tuple]:
+    """fn over (args, kwargs) exported with the arrays as inputs: the serialised program and
+    its output's description (a skeleton with 0 in the arrays' places, and which leaves are
+    arrays)."""
+    dynamic, static = eqx.partition((args, kwargs), eqx.is_array)
+    arrays, treedef = jax.tree.flatten(dynamic)
+    described = []
+
+    def flat(*arrays):
+        a, k = eqx.combine(jax.tree.unflatten(treedef, arrays), static)
+        leaves, out_treedef = jax.tree.flatten(fn(*a, **k))
+        is_array = [eqx.is_array(leaf) for leaf in leaves]
+        skeleton = [0 if arr else leaf for arr, leaf in zip(is_array, leaves)]
+        described.append((jax.tree.unflatten(out_treedef, skeleton), is_array))
+        return [leaf for arr, leaf in zip(is_array, leaves) if arr]
+
+    exported = jax.export.export(jax.jit(flat))(*arrays)
+    return exported.serialize(), described[0]
+
+
+def _write(path: pathlib.Path, blob: bytes, out: tuple) -> None:
+    path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
+    for suffix, data in ((".out", pickle.dumps(out)), (".jaxexport", blob)):
+        tmp = path.with_suffix(f"{suffix}.{os.getpid()}.tmp")
+        tmp.write_bytes(data)
+        os.replace(tmp, path.with_suffix(suffix))  # the program last: it marks a complete pair
+
+
+def _read(path: pathlib.Path) -> tuple[bytes, tuple] | None:
+    try:
+        blob = path.with_suffix(".jaxexport").read_bytes()
+        out = pickle.loads(path.with_suffix(".out").read_bytes())
+    except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError):
+        return None
+    return blob, out
+
+
+def _load(name: str, fn: Callable, args: tuple, kwargs: dict, key: str) -> _Stored | None:
+    directory = store_dir()
+    if directory is None:
+        return None
+    path = directory / key
+    found = _read(path)
+    if found is None:
+        try:
+            blob, out = _export(fn, args, kwargs)
+        except Exception as err:  # noqa: BLE001 - any failure: trace as before
+            warnings.warn(
+                f"launchjax: {name} not stored ({type(err).__name__}: {err})", stacklevel=3
+            )
+            return None
+        try:
+            _write(path, blob, out)
+        except OSError as err:
+            warnings.warn(f"launchjax: {name} not stored ({path}: {err})", stacklevel=3)
+    else:
+        blob, out = found
+    try:
+        exported = jax.export.deserialize(bytearray(blob))
+        skeleton, is_array = out
+    except Exception:  # noqa: BLE001 - a damaged file: trace as before
+        return None
+    return _Stored(jax.jit(exported.call), skeleton, is_array)
+
+
+def call(name: str, fn: Callable, jitted: Callable, *args, **kwargs):
+    """``fn(*args, **kwargs)``, from the stored program when there is one.
+
+    Args:
+        name: the program's name in its key (one per `fn`).
+        fn: the function; its non-array arguments are static (as under `eqx.filter_jit`).
+        jitted: ``eqx.filter_jit(fn)``, used when the program is not stored (cache off,
+            traced arguments, models of your own: see the module docstring).
+    """
+    leaves = jax.tree.leaves((args, kwargs))
+    if store_dir() is None or any(isinstance(leaf, jax.core.Tracer) for leaf in leaves):
+        return jitted(*args, **kwargs)
+    arrays = [leaf for leaf in leaves if eqx.is_array(leaf)]
+    signature = _signature(name, args, kwargs)
+    program = _LOADED.get(signature) if signature is not None else None
+    if program is None:
+        key = program_key(name, args, kwargs)
+        program = None if key is None else _load(name, fn, args, kwargs, key)
+        if program is None:
+            return jitted(*args, **kwargs)
+        if signature is not None:
+            _LOADED[signature] = program
+    return program(arrays)
+
+
+def _signature(name: str, args: tuple, kwargs: dict):
+    """A hashable stand-in for `program_key` within one process (the tree structure, the
+    static values and the arrays' shapes and dtypes), or None when it is not hashable."""
+    leaves, treedef = jax.tree.flatten((args, kwargs))
+    parts = tuple(
+        (leaf.shape, leaf.dtype) if eqx.is_array(leaf) else (type(leaf), leaf) for leaf in leaves
+    )
+    signature = (name, treedef, parts)
+    try:
+        hash(signature)
+    except TypeError:
+        return None
+    return signature

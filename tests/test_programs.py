@@ -1,0 +1,122 @@
+"""Stored lowered programs (`launchjax.programs`): the same flight as tracing it, named by
+everything it depends on, loaded by another process, and never used where it could be wrong.
+
+The test session's compilation cache is on (conftest), so `Scenario.simulate` stores programs
+in every test; these tests check the store itself.
+"""
+
+import dataclasses
+import json
+import os
+import subprocess
+import sys
+
+import equinox as eqx
+import jax
+import numpy as np
+import pytest
+
+import launchjax
+from launchjax import programs
+from launchjax.cli import builtin_scenarios
+from launchjax.scenario import _simulate_jit
+
+
+@pytest.fixture(scope="module")
+def nesc():
+    return launchjax.load_scenario(builtin_scenarios()["nesc_06"])
+
+
+def _traced(scenario):
+    return _simulate_jit(scenario.vehicle, scenario.env, scenario.y0, **scenario.options())
+
+
+def _assert_same(a, b, rtol=0.0):
+    la, ta = jax.tree.flatten(a)
+    lb, tb = jax.tree.flatten(b)
+    assert ta == tb
+    for x, y in zip(la, lb):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=rtol, atol=0)
+
+
+def _key(scenario):
+    args = (scenario.vehicle, scenario.env, scenario.y0)
+    return programs.program_key("simulate", args, scenario.options())
+
+
+def test_a_stored_program_flies_the_traced_flight_exactly(nesc):
+    assert programs.store_dir() is not None  # conftest's cache
+    stored = nesc.simulate()
+    _assert_same(stored, _traced(nesc))
+    key = _key(nesc)
+    assert (programs.store_dir() / f"{key}.jaxexport").is_file()
+    assert (programs.store_dir() / f"{key}.out").is_file()
+    assert type(stored) is type(_traced(nesc))
+
+
+def test_keys_see_every_static_value_and_the_arrays_shapes(nesc):
+    again = launchjax.load_scenario(builtin_scenarios()["nesc_06"])
+    assert _key(again) == _key(nesc)
+    other_events = dataclasses.replace(nesc, events=())
+    other_steps = dataclasses.replace(nesc, max_steps=nesc.max_steps + 1)
+    other_ts = dataclasses.replace(nesc, ts=np.linspace(nesc.t0, nesc.t1, 7))
+    keys = {_key(s) for s in (nesc, other_events, other_steps, other_ts)}
+    assert len(keys) == 4
+    # A different value of an array input is the same program.
+    heavier = dataclasses.replace(nesc, y0=eqx.tree_at(lambda y: y.m, nesc.y0, nesc.y0.m * 2))
+    assert _key(heavier) == _key(nesc)
+
+
+class _OwnDrag(launchjax.ConstantDrag):
+    """A model class of the user's (defined outside launchjax)."""
+
+
+def test_models_of_your_own_are_traced_not_stored(nesc):
+    aero = nesc.vehicle.aero
+    own = _OwnDrag(cd=aero.cd, area=aero.area)
+    vehicle = eqx.tree_at(lambda v: v.aero, nesc.vehicle, own)
+    user = dataclasses.replace(nesc, vehicle=vehicle)
+    assert _key(user) is None
+    _assert_same(user.simulate().ys, _traced(nesc).ys)  # flown all the same (by tracing)
+
+
+def test_traced_arguments_take_the_caller_s_trace(nesc):
+    fly = jax.jit(lambda y0: nesc.simulate(y0))  # the models are constants of this program:
+    _assert_same(fly(nesc.y0).ys, _traced(nesc).ys, rtol=1e-14)  # XLA folds them (round-off)
+
+
+def test_a_damaged_program_is_traced_again(nesc, monkeypatch):
+    nesc.simulate()
+    key = _key(nesc)
+    (programs.store_dir() / f"{key}.jaxexport").write_bytes(b"not a program")
+    monkeypatch.setattr(programs, "_LOADED", {})
+    _assert_same(nesc.simulate(), _traced(nesc))
+
+
+_CHILD = """
+import json, sys, warnings
+import launchjax
+from launchjax import programs
+from launchjax.cli import builtin_scenarios
+if sys.argv[1] == "load":
+    programs._export = None  # a second export would fail (and warn): the program is read
+warnings.simplefilter("error")
+traj = launchjax.load_scenario(builtin_scenarios()["nesc_06"]).simulate()
+files = sorted(p.name for p in programs.store_dir().iterdir())
+print(json.dumps({"r": traj.ys.r_i[-1].tolist(), "t": float(traj.ts[-1]), "files": files}))
+"""
+
+
+def test_a_second_process_flies_the_stored_program(tmp_path):
+    env = os.environ | {"LAUNCHJAX_CACHE_DIR": str(tmp_path)}
+
+    def run(mode):
+        proc = subprocess.run(
+            [sys.executable, "-c", _CHILD, mode], env=env, capture_output=True, text=True
+        )
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        return json.loads(proc.stdout.strip().splitlines()[-1])
+
+    first, second = run("store"), run("load")
+    assert len(first["files"]) == 2 and first["files"] == second["files"]
+    assert second["r"] == first["r"] and second["t"] == first["t"]
