@@ -54,6 +54,7 @@ from __future__ import annotations
 
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from launchjax.constants import WGS84_A, WGS84_F, WGS84_OMEGA
@@ -110,7 +111,7 @@ class Ellipsoid(eqx.Module):
     def __init__(self, a: ArrayLike, f: ArrayLike):
         check_positive("a", a)
         check_finite("f", f)
-        if is_concrete(f) and not bool(jnp.all((jnp.asarray(f) >= 0) & (jnp.asarray(f) < 1))):
+        if is_concrete(f) and not np.all((np.asarray(f) >= 0) & (np.asarray(f) < 1)):
             raise ValueError(f"f must satisfy 0 <= f < 1, got {f!r}")
         self.a = jnp.asarray(a, dtype=float)
         self.f = jnp.asarray(f, dtype=float)

@@ -10,6 +10,7 @@ w_b   = given inertial rate, or (rate relative to the Earth) + C_bi omega_E
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import ArrayLike
 
@@ -59,26 +60,28 @@ def initial_state(
     ):
         check_finite(name, value)
     check_positive("mass", mass)
-    lat, lon, h = (jnp.asarray(x, dtype=float) for x in (latitude, longitude, altitude))
+    values = (latitude, longitude, altitude, mass, velocity_ned, euler_ned, body_rates, t0)
+    values = tuple(jnp.asarray(x, dtype=float) for x in values)
+    extra = jnp.zeros(0) if extra is None else extra
+    return _initial_state(env, *values, extra, earth_rates=rates_relative_to == "earth")
+
+
+@eqx.filter_jit
+def _initial_state(
+    env, lat, lon, h, mass, velocity_ned, euler_ned, body_rates, t0, extra, *, earth_rates
+):
+    """`initial_state` from validated arrays, as one compiled program: built eagerly, its ~25
+    small operations were as many programs to lower and compile (or load from the cache)."""
     r_e = env.shape.ecef(lat, lon, h)
     c_ne = env.shape.dcm_ne(lat, lon)
     c_ie = env.dcm_ei(t0).T
     omega_i = env.omega_i()
-    v_e = c_ne.T @ jnp.asarray(velocity_ned, dtype=float)
+    v_e = c_ne.T @ velocity_ned
     r_i = c_ie @ r_e
     v_i = c_ie @ v_e + jnp.cross(omega_i, r_i)
-    psi, theta, phi = jnp.asarray(euler_ned, dtype=float)
+    psi, theta, phi = euler_ned
     c_nb = quat.dcm_from_quat(quat.quat_from_euler321(psi, theta, phi))
     c_ib = c_ie @ c_ne.T @ c_nb
     q_ib = quat.quat_from_dcm(c_ib)
-    w_b = jnp.asarray(body_rates, dtype=float)
-    if rates_relative_to == "earth":
-        w_b = w_b + c_ib.T @ omega_i
-    return FlightState(
-        r_i=r_i,
-        v_i=v_i,
-        q_ib=q_ib,
-        w_b=w_b,
-        m=jnp.asarray(mass, dtype=float),
-        extra=jnp.zeros(0) if extra is None else extra,
-    )
+    w_b = body_rates + c_ib.T @ omega_i if earth_rates else body_rates
+    return FlightState(r_i=r_i, v_i=v_i, q_ib=q_ib, w_b=w_b, m=mass, extra=extra)

@@ -60,12 +60,17 @@ class LaunchSite(eqx.Module):
 
     def plane_normal_i(self, env: Environment, t0=0.0) -> Float[Array, "3"]:
         """Unit normal of the launch plane in ECI at t0: up x (azimuth direction)."""
-        c_ne = env.shape.dcm_ne(self.latitude, self.longitude)
-        c_ie = env.dcm_ei(t0).T
-        north, east, down = c_ne[0], c_ne[1], c_ne[2]
-        ahead = jnp.cos(self.azimuth) * north + jnp.sin(self.azimuth) * east
-        return c_ie @ jnp.cross(-down, ahead)
+        return _plane_normal_i(self, env, jnp.asarray(t0, dtype=float))
 
     def tower_clear(self) -> AltitudeCrossing:
         """Event: the vehicle's CG climbs through the top of the tower."""
         return AltitudeCrossing(self.altitude + self.tower_height, name="tower_clear")
+
+
+@eqx.filter_jit  # one program, not one per operation when called eagerly (scenario loading)
+def _plane_normal_i(site: LaunchSite, env: Environment, t0) -> Float[Array, "3"]:
+    c_ne = env.shape.dcm_ne(site.latitude, site.longitude)
+    c_ie = env.dcm_ei(t0).T
+    north, east, down = c_ne[0], c_ne[1], c_ne[2]
+    ahead = jnp.cos(site.azimuth) * north + jnp.sin(site.azimuth) * east
+    return c_ie @ jnp.cross(-down, ahead)
