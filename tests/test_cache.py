@@ -67,10 +67,12 @@ c = jax.config
 print(d, c.jax_compilation_cache_dir, c.jax_persistent_cache_min_compile_time_secs)
 print(any("EQX_ON_ERROR=raise" in str(w.message) for w in caught))
 print(launchjax.xla_flags.cache_tag() or "-")
+print(launchjax.programs.store_dir())
 """
 """A failing `eqx.error_if` under jit returns NaN (EQX_ON_ERROR=nan) or raises; then the cache
 is switched on, with a warning when the checks raise; last the subdirectory of the process's
-XLA flags ("-": none)."""
+XLA flags ("-": none); then where flights' lowered programs are stored (None: not stored, as
+when the checks are host callbacks)."""
 
 TAG = xla_flags.cache_tag() or "-"
 """This process's: conftest imports launchjax first, as the probes do."""
@@ -84,7 +86,7 @@ def test_launchjax_first_checks_give_nan_and_the_cache_is_set(tmp_path):
     d = tmp_path / "c"
     out = _python(PROBE.format(imports="import launchjax", path=str(d))).splitlines()
     tagged = _tagged(d, TAG)
-    assert out == ["nan", f"{tagged} {tagged} 0.0", "False", TAG]
+    assert out == ["nan", f"{tagged} {tagged} 0.0", "False", TAG, str(tagged / "programs")]
     assert tagged.is_dir() and (tagged.stat().st_mode & 0o777) == 0o700
 
 
@@ -92,7 +94,7 @@ def test_equinox_first_keeps_raise_and_warns(tmp_path):
     d = tmp_path / "c"
     out = _python(PROBE.format(imports="import equinox, launchjax", path=str(d))).splitlines()
     tagged = _tagged(d, TAG)
-    assert out == ["raise", f"{tagged} {tagged} 0.0", "True", TAG]
+    assert out == ["raise", f"{tagged} {tagged} 0.0", "True", TAG, "None"]
 
 
 def test_programs_compiled_without_launchjax_flags_are_kept_apart(tmp_path):
@@ -101,7 +103,7 @@ def test_programs_compiled_without_launchjax_flags_are_kept_apart(tmp_path):
     d = tmp_path / "c"
     imports = "import jax; jax.devices(); import launchjax"
     out = _python(PROBE.format(imports=imports, path=str(d))).splitlines()
-    assert out == ["nan", f"{d} {d} 0.0", "False", "-"]
+    assert out == ["nan", f"{d} {d} 0.0", "False", "-", str(d / "programs")]
     if xla_flags._jaxlib_version() in xla_flags.TESTED_JAXLIB:
         assert TAG.startswith("xla-")  # a process with the flags has its own subdirectory
 
