@@ -13,17 +13,20 @@ digest of everything that the program depends on:
   names in the models' static fields and Python scalars, which tracing bakes into the
   program), and the shape and dtype of each array (arrays are the program's inputs);
 - the source of launchjax itself (every ``.py`` and ``.npz`` file of the package);
-- the versions of JAX, jaxlib, diffrax, equinox, lineax and optimistix, the JAX settings
-  that change tracing (x64, dtype promotion, default matmul precision), ``EQX_ON_ERROR``, and
-  the platform.
+- the versions of Python, JAX, jaxlib, diffrax, equinox, lineax, optimistix, NumPy and SciPy,
+  the JAX settings that change tracing (x64, dtype and rank promotion, default matmul
+  precision), ``EQX_ON_ERROR``, and the platform.
 
-A program is stored only when the arguments hold launchjax's own models and plain values: a
-model class of your own could change without the digest seeing it (its file is not part of
-it), so such a flight is traced in every process as before. The same goes for arguments that
-are traced (under `jax.jit`, `vmap`, `grad`: the caller's program is being traced anyway) and
-static values whose text does not identify them (an object printed with its address). Any
-failure to export, read or write a program falls back to tracing. Deleting ``programs/`` (or
-the cache directory) empties the store.
+A program is stored only when the arguments hold launchjax's own models (or those versioned
+packages' classes) and plain values: a model class of your own could change without the
+digest seeing it (its file is not part of it), so such a flight is traced in every process as
+before. The same goes for arguments that are traced (under `jax.jit`, `vmap`, `grad`: the
+caller's program is being traced anyway) and static values whose text does not identify them
+(an object printed with its address). Any failure to export, read or write a program falls
+back to tracing. Deleting ``programs/`` (or the cache directory) empties the store.
+
+A stored program is the traced one: the same StableHLO, compiled by XLA to the same
+executable, so the flight is bitwise the same (tested).
 
 Each stored program is two files: the serialised program and, in a pickle, the structure of its
 output. Loading a pickle runs code, as loading JAX's executables does: keep the cache
@@ -39,6 +42,7 @@ import os
 import pathlib
 import pickle
 import re
+import sys
 import warnings
 from collections.abc import Callable
 from typing import Any
@@ -51,11 +55,14 @@ from launchjax.cache import error_checks_cached
 __all__ = ["call", "store_dir", "program_key"]
 
 _SUBDIR = "programs"
-_PACKAGES = ("jax", "jaxlib", "diffrax", "equinox", "lineax", "optimistix")
 _PLAIN = (str, int, float, bool, complex, type(None))
 """Types of static leaves whose repr identifies their value exactly."""
 _ADDRESS = re.compile(r" at 0x[0-9a-fA-F]+")
-_OWN_MODULES = ("launchjax.", "builtins")
+_PACKAGES = ("jax", "jaxlib", "diffrax", "equinox", "lineax", "optimistix", "numpy", "scipy")
+_KNOWN_MODULES = ("builtins", "launchjax.") + tuple(f"{p}." for p in _PACKAGES)
+"""Modules whose classes may be nodes of a stored program's arguments: launchjax's (its source
+is in the digest) and the versioned dependencies' (e.g. equinox's sentinel for a missing
+field, diffrax's adjoints)."""
 
 
 def store_dir() -> pathlib.Path | None:
@@ -90,18 +97,19 @@ def _environment_digest() -> str:
         config.jax_default_matmul_precision,
         os.environ.get("EQX_ON_ERROR", "raise"),
         jax.default_backend(),
+        sys.version_info[:2],
     )
     h.update(repr(settings).encode())
     return h.hexdigest()
 
 
 def _own_types(treedef) -> bool:
-    """Whether every node of `treedef` is a container or a class defined in launchjax."""
+    """Whether every node of `treedef` is a container or a class of `_KNOWN_MODULES`."""
     node = treedef.node_data()
     if node is not None:
         kind = node[0]
         module = getattr(kind, "__module__", "")
-        if kind not in (tuple, list, dict) and not module.startswith(_OWN_MODULES):
+        if kind not in (tuple, list, dict) and not module.startswith(_KNOWN_MODULES):
             return False
     return all(_own_types(child) for child in treedef.children())
 

@@ -67,6 +67,11 @@ def test_keys_see_every_static_value_and_the_arrays_shapes(nesc):
     assert _key(heavier) == _key(nesc)
 
 
+def test_every_built_in_scenario_is_stored():
+    for name, path in builtin_scenarios().items():
+        assert _key(launchjax.load_scenario(path)) is not None, name
+
+
 class _OwnDrag(launchjax.ConstantDrag):
     """A model class of the user's (defined outside launchjax)."""
 
