@@ -16,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
+from launchjax import programs
 from launchjax import quaternion as quat
 from launchjax.dynamics import Diagnostics, FlightState, diagnostics
 from launchjax.numerics import safe_atan2
@@ -75,8 +76,11 @@ class Trajectory(eqx.Module):
         return diagnostics(self.ts, self.ys, self.vehicle, self.env, self.phases)
 
     def channels(self) -> dict[str, Array]:
-        """Derived channels at the saved times: name (with unit suffix) -> (n,) array."""
-        return _channels_jit(self)
+        """Derived channels at the saved times: name (with unit suffix) -> (n,) array.
+
+        Compiled once per trajectory structure, and its lowered program stored while the
+        compilation cache is on (`launchjax.programs`)."""
+        return programs.call("channels", _channels, _channels_jit, self)
 
     def peak(self, channel: str) -> tuple[Array, Array]:
         """(time [s], value) of the maximum of a channel over the valid output times.
@@ -109,9 +113,11 @@ class Trajectory(eqx.Module):
             f.status = FlightStatus(int(self.status)).name
 
 
-@eqx.filter_jit
-def _channels_jit(traj: Trajectory) -> dict[str, Array]:
+def _channels(traj: Trajectory) -> dict[str, Array]:
     return channels(traj.ts, traj.ys, traj.diagnostics(), traj.env)
+
+
+_channels_jit = eqx.filter_jit(_channels)
 
 
 def channels(ts, ys: FlightState, diag: Diagnostics, env) -> dict[str, Array]:
@@ -182,6 +188,7 @@ def downrange(latitude, longitude, env) -> Array:
     return env.shape.surface_distance(latitude[0], longitude[0], latitude, longitude)
 
 
+@jax.jit  # one program when called eagerly (`summarize`), not one per operation
 def peak(ts, values, valid) -> tuple[Array, Array]:
     """Parabolic-refined maximum of values(ts) over the valid samples (see `Trajectory.peak`)."""
     masked = jnp.where(valid, values, -jnp.inf)

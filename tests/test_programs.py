@@ -54,6 +54,15 @@ def test_a_stored_program_flies_the_traced_flight_exactly(nesc):
     assert type(stored) is type(_traced(nesc))
 
 
+def test_stored_channels_are_the_traced_ones(nesc):
+    from launchjax.trajectory import _channels_jit
+
+    traj = nesc.simulate()
+    _assert_same(traj.channels(), _channels_jit(traj))
+    args = (traj,)
+    assert (programs.store_dir() / f"{programs.program_key('channels', args, {})}.out").is_file()
+
+
 def test_keys_see_every_static_value_and_the_arrays_shapes(nesc):
     again = launchjax.load_scenario(builtin_scenarios()["nesc_06"])
     assert _key(again) == _key(nesc)
