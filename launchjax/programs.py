@@ -152,8 +152,8 @@ class _Stored:
         return jax.tree.unflatten(self.treedef, leaves)
 
 
-_LOADED: dict[tuple, _Stored] = {}
-"""The programs loaded in this process, by `_signature`."""
+_LOADED: dict[tuple, _Stored | None] = {}
+"""The programs loaded in this process, by `_signature` (None: this signature is traced)."""
 
 
 def _export(fn: Callable, args: tuple, kwargs: dict) -> tuple[bytes, tuple]:
@@ -188,37 +188,41 @@ def _read(path: pathlib.Path) -> tuple[bytes, tuple] | None:
     try:
         blob = path.with_suffix(".jaxexport").read_bytes()
         out = pickle.loads(path.with_suffix(".out").read_bytes())
-    except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError):
+    except Exception:  # noqa: BLE001 - missing or damaged (a pickle can fail in many ways)
         return None
     return blob, out
 
 
+def _program(blob: bytes, out: tuple) -> _Stored | None:
+    try:
+        exported = jax.export.deserialize(bytearray(blob))
+        skeleton, is_array = out
+        return _Stored(jax.jit(exported.call), skeleton, is_array)
+    except Exception:  # noqa: BLE001 - a damaged file
+        return None
+
+
 def _load(name: str, fn: Callable, args: tuple, kwargs: dict, key: str) -> _Stored | None:
+    """The stored program of `key`; else `fn` exported and stored (a damaged one replaced);
+    None when that fails too (the caller traces)."""
     directory = store_dir()
     if directory is None:
         return None
     path = directory / key
     found = _read(path)
-    if found is None:
-        try:
-            blob, out = _export(fn, args, kwargs)
-        except Exception as err:  # noqa: BLE001 - any failure: trace as before
-            warnings.warn(
-                f"launchjax: {name} not stored ({type(err).__name__}: {err})", stacklevel=3
-            )
-            return None
-        try:
-            _write(path, blob, out)
-        except OSError as err:
-            warnings.warn(f"launchjax: {name} not stored ({path}: {err})", stacklevel=3)
-    else:
-        blob, out = found
+    program = None if found is None else _program(*found)
+    if program is not None:
+        return program
     try:
-        exported = jax.export.deserialize(bytearray(blob))
-        skeleton, is_array = out
-    except Exception:  # noqa: BLE001 - a damaged file: trace as before
+        blob, out = _export(fn, args, kwargs)
+    except Exception as err:  # noqa: BLE001 - any failure: trace as before
+        warnings.warn(f"launchjax: {name} not stored ({type(err).__name__}: {err})", stacklevel=3)
         return None
-    return _Stored(jax.jit(exported.call), skeleton, is_array)
+    try:
+        _write(path, blob, out)
+    except OSError as err:
+        warnings.warn(f"launchjax: {name} not stored ({path}: {err})", stacklevel=3)
+    return _program(blob, out)
 
 
 def call(name: str, fn: Callable, jitted: Callable, *args, **kwargs):
@@ -233,17 +237,17 @@ def call(name: str, fn: Callable, jitted: Callable, *args, **kwargs):
     leaves = jax.tree.leaves((args, kwargs))
     if store_dir() is None or any(isinstance(leaf, jax.core.Tracer) for leaf in leaves):
         return jitted(*args, **kwargs)
-    arrays = [leaf for leaf in leaves if eqx.is_array(leaf)]
     signature = _signature(name, args, kwargs)
-    program = _LOADED.get(signature) if signature is not None else None
-    if program is None:
+    if signature is None or signature not in _LOADED:
         key = program_key(name, args, kwargs)
         program = None if key is None else _load(name, fn, args, kwargs, key)
-        if program is None:
-            return jitted(*args, **kwargs)
         if signature is not None:
-            _LOADED[signature] = program
-    return program(arrays)
+            _LOADED[signature] = program  # None: not storable, traced (tried once)
+    else:
+        program = _LOADED[signature]
+    if program is None:
+        return jitted(*args, **kwargs)
+    return program([leaf for leaf in leaves if eqx.is_array(leaf)])
 
 
 def _signature(name: str, args: tuple, kwargs: dict):

@@ -10,6 +10,7 @@ import json
 import os
 import subprocess
 import sys
+import warnings
 
 import equinox as eqx
 import jax
@@ -99,12 +100,18 @@ def test_traced_arguments_take_the_caller_s_trace(nesc):
     _assert_same(fly(nesc.y0).ys, _traced(nesc).ys, rtol=1e-14)  # XLA folds them (round-off)
 
 
-def test_a_damaged_program_is_traced_again(nesc, monkeypatch):
+def test_a_damaged_program_is_traced_again_and_replaced(nesc, monkeypatch):
     nesc.simulate()
-    key = _key(nesc)
-    (programs.store_dir() / f"{key}.jaxexport").write_bytes(b"not a program")
+    path = programs.store_dir() / f"{_key(nesc)}.jaxexport"
+    path.write_bytes(b"not a program")
     monkeypatch.setattr(programs, "_LOADED", {})
     _assert_same(nesc.simulate(), _traced(nesc))
+    # The file now holds a program again: it is read, not exported.
+    monkeypatch.setattr(programs, "_LOADED", {})
+    monkeypatch.setattr(programs, "_export", None)  # exporting would fail, and warn
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        _assert_same(nesc.simulate(), _traced(nesc))
 
 
 _CHILD = """
