@@ -202,13 +202,9 @@ def _program(blob: bytes, out: tuple) -> _Stored | None:
         return None
 
 
-def _load(name: str, fn: Callable, args: tuple, kwargs: dict, key: str) -> _Stored | None:
-    """The stored program of `key`; else `fn` exported and stored (a damaged one replaced);
-    None when that fails too (the caller traces)."""
-    directory = store_dir()
-    if directory is None:
-        return None
-    path = directory / key
+def _load(name: str, fn: Callable, args: tuple, kwargs: dict, path: pathlib.Path) -> _Stored | None:
+    """The program stored at `path`; else `fn` exported and stored there (a damaged one
+    replaced); None when that fails too (the caller traces)."""
     found = _read(path)
     program = None if found is None else _program(*found)
     if program is not None:
@@ -234,13 +230,14 @@ def call(name: str, fn: Callable, jitted: Callable, *args, **kwargs):
         jitted: ``eqx.filter_jit(fn)``, used when the program is not stored (cache off,
             traced arguments, models of your own: see the module docstring).
     """
-    leaves = jax.tree.leaves((args, kwargs))
-    if store_dir() is None or any(isinstance(leaf, jax.core.Tracer) for leaf in leaves):
+    leaves, treedef = jax.tree.flatten((args, kwargs))
+    directory = store_dir()
+    if directory is None or any(isinstance(leaf, jax.core.Tracer) for leaf in leaves):
         return jitted(*args, **kwargs)
-    signature = _signature(name, args, kwargs)
+    signature = _signature(name, treedef, leaves)
     if signature is None or signature not in _LOADED:
         key = program_key(name, args, kwargs)
-        program = None if key is None else _load(name, fn, args, kwargs, key)
+        program = None if key is None else _load(name, fn, args, kwargs, directory / key)
         if signature is not None:
             _LOADED[signature] = program  # None: not storable, traced (tried once)
     else:
@@ -250,10 +247,10 @@ def call(name: str, fn: Callable, jitted: Callable, *args, **kwargs):
     return program([leaf for leaf in leaves if eqx.is_array(leaf)])
 
 
-def _signature(name: str, args: tuple, kwargs: dict):
+def _signature(name: str, treedef, leaves: list):
     """A hashable stand-in for `program_key` within one process (the tree structure, the
-    static values and the arrays' shapes and dtypes), or None when it is not hashable."""
-    leaves, treedef = jax.tree.flatten((args, kwargs))
+    static values and the arrays' shapes and dtypes of the flattened arguments), or None when
+    it is not hashable."""
     parts = tuple(
         (leaf.shape, leaf.dtype) if eqx.is_array(leaf) else (type(leaf), leaf) for leaf in leaves
     )

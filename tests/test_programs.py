@@ -93,7 +93,8 @@ def test_models_of_your_own_are_traced_not_stored(nesc):
     user = dataclasses.replace(nesc, vehicle=vehicle)
     assert _key(user) is None
     _assert_same(user.simulate().ys, _traced(nesc).ys)  # flown all the same (by tracing)
-    signature = programs._signature("simulate", (vehicle, nesc.env, nesc.y0), user.options())
+    leaves, treedef = jax.tree.flatten(((vehicle, nesc.env, nesc.y0), user.options()))
+    signature = programs._signature("simulate", treedef, leaves)
     assert programs._LOADED[signature] is None  # decided once for this process
 
 
