@@ -219,15 +219,16 @@ class AxisymmetricTables(AbstractAerodynamics):
         # C_N / sin(alpha_t) times [0, v, w] / V so that its derivative stays exact at
         # alpha_t = 0 (where e_lat is undefined but the force is smooth): there
         # C_N / sin(alpha_t) -> dC_N/dalpha_t, the first table segment's slope.
-        sin_t = jnp.sin(air.alpha_total)
+        # sin(alpha_t) = |[v, w]| / V, without calling sin (0 at rest, as alpha_t is).
+        moving = air.airspeed > 0
+        lateral = air.v_air_b * jnp.array([0.0, 1.0, 1.0])
+        lateral = jnp.where(moving, lateral / jnp.where(moving, air.airspeed, 1.0), 0.0)
+        sin_t = safe_norm(lateral)
         small = sin_t < 1e-8
         dcn0 = (self.cn[:, 1] - self.cn[:, 0]) / (self.alpha_total[1] - self.alpha_total[0])
         cn_per_sin = jnp.where(
             small, interp1d(air.mach, self.mach, dcn0), cn / jnp.where(small, 1.0, sin_t)
         )
-        moving = air.airspeed > 0
-        lateral = air.v_air_b * jnp.array([0.0, 1.0, 1.0])
-        lateral = jnp.where(moving, lateral / jnp.where(moving, air.airspeed, 1.0), 0.0)
         qs = air.qbar * self.area
         force = qs * (-ca * jnp.array([1.0, 0.0, 0.0]) - cn_per_sin * lateral)
         r_cp = jnp.stack([interp1d(air.mach, self.mach, self.x_cp), 0.0, 0.0])

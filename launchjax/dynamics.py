@@ -75,8 +75,7 @@ def conditions(t, y: FlightState, env: Environment) -> Conditions:
     omega_i = env.omega_i()
     r_e = c_ei @ y.r_i
     v_rel_i = y.v_i - jnp.cross(omega_i, y.r_i)
-    lat, lon, h = env.shape.geodetic(r_e)
-    c_ne = env.shape.dcm_ne(lat, lon)
+    lat, lon, h, c_ne = env.shape.geodetic_ned(r_e)
     atm = env.atmosphere(h)
     wind_n = env.wind.velocity_ned(h, t)
     c_ib = quat.dcm_from_quat(y.q_ib)

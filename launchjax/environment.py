@@ -65,6 +65,11 @@ class AbstractEarthShape(eqx.Module):
         """C_ne mapping ECEF-expressed vectors into local North-East-Down."""
 
     @abc.abstractmethod
+    def geodetic_ned(self, r_e: Float[Array, "3"]) -> tuple[Array, Array, Array, Array]:
+        """(latitude, longitude, height, C_ne) at an ECEF position: `geodetic` and `dcm_ne`
+        there, in one (what the vector field needs at every evaluation)."""
+
+    @abc.abstractmethod
     def surface_distance(self, lat0, lon0, lat, lon) -> Array:
         """Distance [m] over the surface between two geodetic points."""
 
@@ -86,6 +91,9 @@ class EllipsoidEarth(AbstractEarthShape):
 
     def dcm_ne(self, lat, lon):
         return frames.dcm_ne(lat, lon)
+
+    def geodetic_ned(self, r_e):
+        return frames.ecef_to_geodetic_ned(r_e, self.ellipsoid)
 
     def surface_distance(self, lat0, lon0, lat, lon):
         """Great-circle (haversine) distance on the sphere of radius a: within 0.7 % of the
@@ -114,6 +122,10 @@ class FlatEarth(AbstractEarthShape):
 
     def dcm_ne(self, lat, lon):
         return jnp.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
+
+    def geodetic_ned(self, r_e):
+        lat, lon, h = self.geodetic(r_e)
+        return lat, lon, h, self.dcm_ne(lat, lon)
 
     def surface_distance(self, lat0, lon0, lat, lon):
         """Planar distance (exact on the flat Earth)."""

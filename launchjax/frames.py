@@ -86,6 +86,7 @@ __all__ = [
     "ecef_to_eci_velocity",
     "geodetic_to_ecef",
     "ecef_to_geodetic",
+    "ecef_to_geodetic_ned",
     "geocentric_latitude",
     "dcm_ge",
     "dcm_eg",
@@ -286,6 +287,24 @@ def ecef_to_geodetic(
     Returns:
         (lat, lon, h), each of shape r_e.shape[:-1]; lon in (-pi, pi].
     """
+    lat, lon, h, _ = ecef_to_geodetic_ned(r_e, ellipsoid, iterations)
+    return lat, lon, h
+
+
+def ecef_to_geodetic_ned(
+    r_e: Vec3Like, ellipsoid: Ellipsoid = WGS84, iterations: int = 3
+) -> tuple[Array, Array, Array, Mat33]:
+    """`ecef_to_geodetic` and the local `dcm_ne` there, without trigonometric functions.
+
+    Bowring's iteration ends with the unit normal (cos phi, sin phi), and (x, y) / p is
+    (cos lambda, sin lambda): C_ne is built from these directly, equal to
+    ``dcm_ne(lat, lon)`` to round-off, without the sines and cosines of the angles. (In the
+    vector field, which needs C_ne at every evaluation, this removed four of its calls to
+    the maths library.) On the polar axis the longitude is 0, as in `ecef_to_geodetic`.
+
+    Returns:
+        (lat, lon, h, C_ne): as `ecef_to_geodetic`, and C_ne of shape r_e.shape[:-1] + (3, 3).
+    """
     check_shape("r_e", r_e, (3,))
     r_e = jnp.asarray(r_e, dtype=float)
     x, y, z = r_e[..., 0], r_e[..., 1], r_e[..., 2]
@@ -302,9 +321,13 @@ def ecef_to_geodetic(
         beta = safe_normalize(jnp.stack([X, (1.0 - f) * Y], axis=-1))
     lat = safe_atan2(Y, X)
     normal = safe_normalize(jnp.stack([X, Y], axis=-1))
-    cl, sl = normal[..., 0], normal[..., 1]
-    h = p * cl + z * sl - a * jnp.sqrt(1.0 - e2 * sl * sl)
-    return lat, lon, h
+    cp, sp = normal[..., 0], normal[..., 1]
+    h = p * cp + z * sp - a * jnp.sqrt(1.0 - e2 * sp * sp)
+    off_axis = p > 0
+    p_safe = jnp.where(off_axis, p, 1.0)
+    cl = jnp.where(off_axis, x / p_safe, 1.0)
+    sl = jnp.where(off_axis, y / p_safe, 0.0)
+    return lat, lon, h, _ned_rows(sp, cp, sl, cl)
 
 
 def geocentric_latitude(r_e: Vec3Like) -> Array:
@@ -341,8 +364,11 @@ def dcm_eg(lat: ArrayLike, lon: ArrayLike) -> Mat33:
 
 def dcm_ne(lat: ArrayLike, lon: ArrayLike) -> Mat33:
     """C_ne, ECEF -> North-East-Down: v_n = C_ne @ v_e. Rows are North, East, Down in ECEF."""
-    sp, cp = jnp.sin(lat), jnp.cos(lat)
-    sl, cl = jnp.sin(lon), jnp.cos(lon)
+    return _ned_rows(jnp.sin(lat), jnp.cos(lat), jnp.sin(lon), jnp.cos(lon))
+
+
+def _ned_rows(sp, cp, sl, cl) -> Mat33:
+    """C_ne from the sines and cosines of latitude (sp, cp) and longitude (sl, cl)."""
     return _rows((-sp * cl, -sp * sl, cp), (-sl, cl, 0.0), (-cp * cl, -cp * sl, -sp))
 
 

@@ -292,3 +292,33 @@ def test_jit_vmap_grad_of_local_dcms():
     np.testing.assert_allclose(jitted, jax.vmap(F.dcm_ne)(lat, lon), atol=0)
     g = jax.vmap(jax.grad(lambda a, b: jnp.sum(F.dcm_ge(a, b) ** 3), argnums=(0, 1)))(lat, lon)
     assert all(np.all(np.isfinite(x)) for x in g)
+
+
+@pytest.mark.parametrize("ellipsoid", [F.WGS84, SPHERE])
+def test_geodetic_ned_is_dcm_ne_at_the_geodetic_point(ellipsoid):
+    # The trigonometry-free C_ne of ecef_to_geodetic_ned equals dcm_ne(lat, lon) over the
+    # global grid, poles and heights included, and its lat, lon, h are ecef_to_geodetic's.
+    lat, lon, h = (x.ravel() for x in _grid())
+    r_e = F.geodetic_to_ecef(lat, lon, h, ellipsoid)
+    lat_g, lon_g, h_g, c_ne = F.ecef_to_geodetic_ned(r_e, ellipsoid)
+    for got, want in zip((lat_g, lon_g, h_g), F.ecef_to_geodetic(r_e, ellipsoid)):
+        np.testing.assert_array_equal(got, want)
+    np.testing.assert_allclose(c_ne, F.dcm_ne(lat_g, lon_g), rtol=0, atol=2e-15)
+    # On the polar axis the longitude is 0: North is -x, East +y (north pole).
+    _, lon_p, _, c_p = F.ecef_to_geodetic_ned(jnp.array([0.0, 0.0, float(ellipsoid.b)]), ellipsoid)
+    assert float(lon_p) == 0.0
+    np.testing.assert_allclose(c_p, F.dcm_ne(np.pi / 2, 0.0), atol=1e-16)
+
+
+def test_geodetic_ned_gradients_finite_on_the_axis_and_equal_elsewhere():
+    def c_ne_sum(r, fn):
+        return jnp.sum(fn(r) * jnp.arange(1.0, 10.0).reshape(3, 3))
+
+    via_angles = lambda r: F.dcm_ne(*F.ecef_to_geodetic(r)[:2])  # noqa: E731
+    direct = lambda r: F.ecef_to_geodetic_ned(r)[3]  # noqa: E731
+    r = jnp.array([3.1e6, -4.2e6, 3.3e6])
+    np.testing.assert_allclose(
+        jax.grad(c_ne_sum)(r, direct), jax.grad(c_ne_sum)(r, via_angles), rtol=1e-9, atol=1e-22
+    )
+    for axis in ([0.0, 0.0, float(F.WGS84.b)], [0.0, 0.0, 0.0]):
+        assert np.all(np.isfinite(jax.grad(c_ne_sum)(jnp.array(axis), direct)))
