@@ -98,13 +98,29 @@ class Scenario:
         """
         kwargs = self.options() | overrides
         y0 = self.y0 if y0 is None else y0
-        return programs.call(
-            "simulate", simulate, _simulate_jit, self.vehicle, self.env, y0, **kwargs
+        traj = programs.call("simulate", _flight, _flight_jit, self.vehicle, self.env, y0, **kwargs)
+        return eqx.tree_at(
+            lambda t: (t.vehicle, t.env),
+            traj,
+            (self.vehicle, self.env),
+            is_leaf=lambda x: x is None,
         )
 
 
-_simulate_jit = eqx.filter_jit(simulate)
-"""`simulate` compiled once per scenario structure (numbers are traced, options static)."""
+def _flight(vehicle, env, y0, **kwargs) -> Trajectory:
+    """`simulate`, less the models in its result (`Scenario.simulate` puts them back).
+
+    Every output of a compiled program is a new array, each with its cost per call, and the
+    models' would only be copies of the inputs: 48 of the Falcon 9 flight's 98 outputs
+    (without them its call took 10.4 against 11.1 ms, NESC case 06's 1.6 against 1.8 ms;
+    medians of 101 on the 2-core VM, 2026-12-14).
+    """
+    traj = simulate(vehicle, env, y0, **kwargs)
+    return eqx.tree_at(lambda t: (t.vehicle, t.env), traj, (None, None))
+
+
+_flight_jit = eqx.filter_jit(_flight)
+"""`_flight` compiled once per scenario structure (numbers are traced, options static)."""
 
 
 def _earth(t: _Table):

@@ -20,7 +20,6 @@ import pytest
 import launchjax
 from launchjax import programs
 from launchjax.cli import builtin_scenarios
-from launchjax.scenario import _simulate_jit
 
 
 @pytest.fixture(scope="module")
@@ -28,7 +27,11 @@ def nesc():
     return launchjax.load_scenario(builtin_scenarios()["nesc_06"])
 
 
+_simulate_jit = eqx.filter_jit(launchjax.simulate)
+
+
 def _traced(scenario):
+    """The flight traced and compiled here (models included), for comparison."""
     return _simulate_jit(scenario.vehicle, scenario.env, scenario.y0, **scenario.options())
 
 
