@@ -173,7 +173,7 @@ def simulate(
     if jumps.shape[0]:
         # Times outside (t0, t1) (e.g. an engine-out at +inf) are moved past t1.
         jumps = jnp.where((jumps > t0) & (jumps < t1), jumps, t1 + 1.0)
-        controller = diffrax.ClipStepSizeController(controller, jump_ts=jumps)
+        controller = _SortedJumps(controller, jump_ts=jumps)
 
     n_phases = vehicle.n_phases
     n_events = len(events)
@@ -308,6 +308,31 @@ def simulate(
         vehicle=vehicle,
         env=env,
     )
+
+
+class _SortedJumps(diffrax.ClipStepSizeController):
+    """diffrax's `ClipStepSizeController`, its jump times sorted once (when it is made).
+
+    diffrax sorts them again at the start of every solve (in `wrap`, as sort(direction *
+    jump_ts) for either direction of integration), so a sort ran inside `simulate`'s loop over
+    the flight's segments, and XLA never compiles a loop that holds a sort as one function
+    (`launchjax.xla_flags`): that loop's body ran kernel by kernel. Here the sorted times are
+    reversed and negated for a backward direction instead, which is the same array. (A
+    segment that starts at t1, after the flight ended, has the backward direction.) Measured,
+    2-core VM, 2026-12-14, interleaved runs: the Falcon 9 flight's compiled call 8.8-9.3 ->
+    8.6-8.9 ms.
+    """
+
+    def wrap(self, direction):
+        def flipped(ts):
+            return None if ts is None else jnp.where(direction > 0, ts, -ts[::-1])
+
+        return eqx.tree_at(
+            lambda s: (s.step_ts, s.jump_ts, s.controller),
+            self,
+            (flipped(self.step_ts), flipped(self.jump_ts), self.controller.wrap(direction)),
+            is_leaf=lambda x: x is None,
+        )
 
 
 class _Flat(eqx.Module):

@@ -129,3 +129,40 @@ def test_the_flag_is_set_inside_and_the_variable_restored_after(monkeypatch):
 def test_jaxlib_version_is_major_minor():
     version = xla_flags._jaxlib_version()
     assert len(version) == 2 and all(isinstance(v, int) for v in version)
+
+
+def _primitives(jaxpr, inside_loop=False, found=None):
+    """(primitive name, inside a scan/while body) of every equation, sub-jaxprs included."""
+    from jax.extend.core import jaxprs_in_params
+
+    found = set() if found is None else found
+    for eqn in jaxpr.eqns:
+        found.add((eqn.primitive.name, inside_loop))
+        loop = inside_loop or eqn.primitive.name in ("scan", "while")
+        for sub in jaxprs_in_params(eqn.params):
+            _primitives(sub, loop, found)
+    return found
+
+
+def test_no_sort_inside_the_flight_s_loops():
+    # XLA compiles a loop whole only without a sort in it (see the module): the jump times
+    # are sorted once, outside the loop over segments (`simulate._SortedJumps`).
+    import diffrax
+    import jax
+    import jax.numpy as jnp
+
+    import launchjax
+    from launchjax.cli import builtin_scenarios
+    from launchjax.simulate import _SortedJumps
+
+    ts = jnp.array([3.0, 1.0, 2.0])
+    pid = diffrax.PIDController(rtol=1e-3, atol=1e-6)
+    for direction in (1, -1):
+        ours = _SortedJumps(pid, jump_ts=ts).wrap(jnp.asarray(direction)).jump_ts
+        theirs = diffrax.ClipStepSizeController(pid, jump_ts=ts).wrap(direction).jump_ts
+        assert list(ours) == list(theirs)
+    sc = launchjax.load_scenario(builtin_scenarios()["falcon9_ft"])
+    jaxpr = jax.make_jaxpr(lambda y0: launchjax.simulate(sc.vehicle, sc.env, y0, **sc.options()))
+    found = _primitives(jaxpr(sc.y0).jaxpr)
+    assert ("sort", True) not in found
+    assert ("scan", False) in found or ("while", False) in found
