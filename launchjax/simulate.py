@@ -319,8 +319,10 @@ class _SortedJumps(diffrax.ClipStepSizeController):
     (`launchjax.xla_flags`): that loop's body ran kernel by kernel. Here the sorted times are
     reversed and negated for a backward direction instead, which is the same array. (A
     segment that starts at t1, after the flight ended, has the backward direction.) Measured,
-    2-core VM, 2026-12-14, interleaved runs: the Falcon 9 flight's compiled call 8.8-9.3 ->
-    8.6-8.9 ms.
+    2-core VM, 2026-12-14, interleaved runs of `benchmarks.single_flight`: the Falcon 9 warm
+    flight 9.8-10.2 -> 8.9-9.4 ms and its warm-cache start 3.4-3.5 -> 3.0-3.3 s, at a price
+    in XLA compile time (7.2-7.5 -> 10.0-10.4 s: the loop is now one larger function); NESC
+    case 06 0.96-1.07 against 1.29-1.69 ms.
     """
 
     def wrap(self, direction):
