@@ -99,12 +99,9 @@ class Scenario:
         kwargs = self.options() | overrides
         y0 = self.y0 if y0 is None else y0
         traj = programs.call("simulate", _flight, _flight_jit, self.vehicle, self.env, y0, **kwargs)
-        return eqx.tree_at(
-            lambda t: (t.vehicle, t.env),
-            traj,
-            (self.vehicle, self.env),
-            is_leaf=lambda x: x is None,
-        )
+        # dataclasses.replace, not eqx.tree_at (which flattens the whole trajectory): NESC
+        # 06's call 0.64-0.97 against 0.95-1.29 ms (interleaved runs, 2026-12-14).
+        return dataclasses.replace(traj, vehicle=self.vehicle, env=self.env)
 
 
 def _flight(vehicle, env, y0, **kwargs) -> Trajectory:
@@ -115,8 +112,7 @@ def _flight(vehicle, env, y0, **kwargs) -> Trajectory:
     (without them its call took 10.4 against 11.1 ms, NESC case 06's 1.6 against 1.8 ms;
     medians of 101 on the 2-core VM, 2026-12-14).
     """
-    traj = simulate(vehicle, env, y0, **kwargs)
-    return eqx.tree_at(lambda t: (t.vehicle, t.env), traj, (None, None))
+    return dataclasses.replace(simulate(vehicle, env, y0, **kwargs), vehicle=None, env=None)
 
 
 _flight_jit = eqx.filter_jit(_flight)
