@@ -287,8 +287,8 @@ def ecef_to_geodetic(
     Returns:
         (lat, lon, h), each of shape r_e.shape[:-1]; lon in (-pi, pi].
     """
-    lat, lon, h, _ = ecef_to_geodetic_ned(r_e, ellipsoid, iterations)
-    return lat, lon, h
+    geodetic, _, _ = _bowring(r_e, ellipsoid, iterations)
+    return geodetic
 
 
 def ecef_to_geodetic_ned(
@@ -308,6 +308,17 @@ def ecef_to_geodetic_ned(
     Returns:
         (lat, lon, h, C_ne): as `ecef_to_geodetic`, and C_ne of shape r_e.shape[:-1] + (3, 3).
     """
+    (lat, lon, h), (cp, sp), (x, y, p) = _bowring(r_e, ellipsoid, iterations)
+    off_axis = p > 0
+    p_safe = jnp.where(off_axis, p, 1.0)
+    cl = jnp.where(off_axis, x / p_safe, 1.0)
+    sl = jnp.where(off_axis, y / p_safe, 0.0)
+    return lat, lon, h, _ned_rows(sp, cp, sl, cl)
+
+
+def _bowring(r_e, ellipsoid: Ellipsoid, iterations: int):
+    """((lat, lon, h), (cos lat, sin lat), (x, y, p = sqrt(x^2 + y^2))) by Bowring's
+    iteration (module docstring): what `ecef_to_geodetic` and `ecef_to_geodetic_ned` share."""
     check_shape("r_e", r_e, (3,))
     r_e = jnp.asarray(r_e, dtype=float)
     x, y, z = r_e[..., 0], r_e[..., 1], r_e[..., 2]
@@ -326,11 +337,7 @@ def ecef_to_geodetic_ned(
     normal = safe_normalize(jnp.stack([X, Y], axis=-1))
     cp, sp = normal[..., 0], normal[..., 1]
     h = p * cp + z * sp - a * jnp.sqrt(1.0 - e2 * sp * sp)
-    off_axis = p > 0
-    p_safe = jnp.where(off_axis, p, 1.0)
-    cl = jnp.where(off_axis, x / p_safe, 1.0)
-    sl = jnp.where(off_axis, y / p_safe, 0.0)
-    return lat, lon, h, _ned_rows(sp, cp, sl, cl)
+    return (lat, lon, h), (cp, sp), (x, y, p)
 
 
 def geocentric_latitude(r_e: Vec3Like) -> Array:
