@@ -130,7 +130,9 @@ if sys.argv[1] == "load":
 warnings.simplefilter("error")
 traj = launchjax.load_scenario(builtin_scenarios()["nesc_06"]).simulate()
 files = sorted(p.name for p in programs.store_dir().iterdir())
-print(json.dumps({"r": traj.ys.r_i[-1].tolist(), "t": float(traj.ts[-1]), "files": files}))
+solver_modules = sorted({"diffrax", "optimistix", "lineax"} & set(sys.modules))
+print(json.dumps({"r": traj.ys.r_i[-1].tolist(), "t": float(traj.ts[-1]), "files": files,
+                  "solver_modules": solver_modules}))
 """
 
 
@@ -147,3 +149,20 @@ def test_a_second_process_flies_the_stored_program(tmp_path):
     first, second = run("store"), run("load")
     assert len(first["files"]) == 2 and first["files"] == second["files"]
     assert second["r"] == first["r"] and second["t"] == first["t"]
+    # Tracing needs diffrax; flying the stored program does not import it (`launchjax._solve`).
+    assert first["solver_modules"] == ["diffrax", "lineax", "optimistix"]
+    assert second["solver_modules"] == []
+
+
+def test_importing_launchjax_does_not_import_diffrax():
+    code = (
+        "import sys, launchjax; "
+        "print(sorted({'diffrax', 'optimistix', 'lineax'} & set(sys.modules)))"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.strip() == "[]"
+    assert sorted(launchjax.SOLVERS) == sorted(
+        ["tsit5", "dopri5", "dopri8", "bosh3", "heun", "euler"]
+    )
+    assert launchjax.SOLVERS["dopri8"].__name__ == "Dopri8"

@@ -414,7 +414,7 @@ def test_rejects_duplicate_event_names(pad):
 def test_event_root_finder_locates_roots_in_the_step(g, lo, hi, root, tol, steps):
     import optimistix as optx
 
-    from launchjax.simulate import _EventRootFinder
+    from launchjax._solve import EventRootFinder as _EventRootFinder
 
     # As diffrax calls it: one value per event, exactly 0 for the events not triggered.
     def fn(t, _):
@@ -431,7 +431,7 @@ def test_event_root_finder_locates_roots_in_the_step(g, lo, hi, root, tol, steps
 def test_event_root_finder_time_derivative_is_the_implicit_one():
     import optimistix as optx
 
-    from launchjax.simulate import _EventRootFinder
+    from launchjax._solve import EventRootFinder as _EventRootFinder
 
     def root(p):  # t^2 = p on [0.5, 3]: t = sqrt(p), dt/dp = 1 / (2 sqrt(p))
         def fn(t, p):

@@ -146,14 +146,14 @@ def _primitives(jaxpr, inside_loop=False, found=None):
 
 def test_no_sort_inside_the_flight_s_loops():
     # XLA compiles a loop whole only without a sort in it (see the module): the jump times
-    # are sorted once, outside the loop over segments (`simulate._SortedJumps`).
+    # are sorted once, outside the loop over segments (`_solve.SortedJumps`).
     import diffrax
     import jax
     import jax.numpy as jnp
 
     import launchjax
+    from launchjax._solve import SortedJumps as _SortedJumps
     from launchjax.cli import builtin_scenarios
-    from launchjax.simulate import _SortedJumps
 
     ts = jnp.array([3.0, 1.0, 2.0])
     pid = diffrax.PIDController(rtol=1e-3, atol=1e-6)

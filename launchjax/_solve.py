@@ -1,0 +1,196 @@
+"""The parts of `launchjax.simulate` that are made of diffrax and optimistix classes.
+
+`simulate` imports this module (and diffrax) on its first call, not when launchjax is
+imported: diffrax, optimistix and lineax take ~0.35 s to import on the 2-core VM, a sixth of
+a process's start, and a process that runs a stored flight program (`launchjax.programs`)
+never needs them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import optimistix as optx
+
+from launchjax.dynamics import DiagnosticsView
+from launchjax.trajectory import FlightStatus
+
+SOLVERS = {
+    "tsit5": diffrax.Tsit5,
+    "dopri5": diffrax.Dopri5,
+    "dopri8": diffrax.Dopri8,
+    "bosh3": diffrax.Bosh3,
+    "heun": diffrax.Heun,
+    "euler": diffrax.Euler,
+}
+"""The classes of `launchjax.simulate.SOLVERS`' names."""
+
+
+class SortedJumps(diffrax.ClipStepSizeController):
+    """diffrax's `ClipStepSizeController`, its jump times sorted once (when it is made).
+
+    diffrax sorts them again at the start of every solve (in `wrap`, as sort(direction *
+    jump_ts) for either direction of integration), so a sort ran inside `simulate`'s loop over
+    the flight's segments, and XLA never compiles a loop that holds a sort as one function
+    (`launchjax.xla_flags`): that loop's body ran kernel by kernel. Here the sorted times are
+    reversed and negated for a backward direction instead, which is the same array. (A
+    segment that starts at t1, after the flight ended, has the backward direction.) Measured,
+    2-core VM, 2026-12-14, interleaved runs of `benchmarks.single_flight`: the Falcon 9 warm
+    flight 9.8-10.2 -> 8.9-9.4 ms and its warm-cache start 3.4-3.5 -> 3.0-3.3 s, at a price
+    in XLA compile time (7.2-7.5 -> 10.0-10.4 s: the loop is now one larger function); NESC
+    case 06 0.96-1.07 against 1.29-1.69 ms.
+    """
+
+    def wrap(self, direction):
+        def flipped(ts):
+            return None if ts is None else jnp.where(direction > 0, ts, -ts[::-1])
+
+        return eqx.tree_at(
+            lambda s: (s.step_ts, s.jump_ts, s.controller),
+            self,
+            (flipped(self.step_ts), flipped(self.jump_ts), self.controller.wrap(direction)),
+            is_leaf=lambda x: x is None,
+        )
+
+
+class BracketState(eqx.Module):
+    lo: jax.Array  # the bracket [lo, hi] of the root: g(lo) g(hi) <= 0 once both are known
+    g_lo: jax.Array
+    hi: jax.Array
+    g_hi: jax.Array
+    side: jax.Array  # the end the last point replaced: -1 lo, +1 hi, 0 none yet
+    g_last: jax.Array  # g at the last point
+    step: jax.Array
+
+
+class EventRootFinder(optx.AbstractRootFinder):
+    """The Illinois method (regula falsi that halves a stuck end's value) on diffrax's event
+    function, within the step that holds the event.
+
+    diffrax hands the root finder one value per event: the triggered event's condition, and
+    exactly 0 for every other (or, when none triggered, the same distance to the step's end for
+    all); their sum g is the triggered condition. The first two evaluations are g at the
+    step's ends (`options` lower and upper: a sign change, by construction), each later one at
+    the Illinois point of the bracket. One evaluation of g per iteration and no derivative, so
+    the compiled root find holds one copy of the event conditions, where Newton's method holds
+    them and their linearisation (and `optx.Newton` a lineax least-squares solve besides).
+    Superlinear (order ~1.44); the bracket shrinks from both ends. It stops when g = 0 or the
+    bracket is narrower than atol + rtol |t| [s] (the root is then within that of the last
+    point, which it returns), or at once with the step's end when the ends show no sign change
+    (round-off at a condition that is ~0 there). The event time's derivative is
+    `optx.root_find`'s implicit-function one, which does not depend on the method.
+    """
+
+    rtol: float
+    atol: float
+    norm: Callable = optx.max_norm  # required of a root finder; unused (y is a scalar)
+
+    def init(self, fn, y, args, options, f_struct, aux_struct, tags):
+        del fn, args, f_struct, aux_struct, tags
+        lo = jnp.asarray(options["lower"], dtype=jnp.result_type(y))
+        hi = jnp.asarray(options["upper"], dtype=lo.dtype)
+        inf = jnp.full_like(lo, jnp.inf)
+        return BracketState(lo, inf, hi, inf, jnp.array(0), inf, jnp.array(0))
+
+    def step(self, fn, y, args, options, state, tags):
+        del y, options, tags
+        s = state
+        slope = s.g_hi - s.g_lo
+        point = jnp.where(
+            slope == 0,
+            0.5 * (s.lo + s.hi),
+            s.hi - s.g_hi * (s.hi - s.lo) / jnp.where(slope == 0, 1.0, slope),
+        )
+        first, second, later = s.step == 0, s.step == 1, s.step >= 2
+        t = jnp.where(first, s.lo, jnp.where(second, s.hi, point))
+        out, aux = fn(t, args)
+        g = sum(jax.tree.leaves(out))
+        # A later point replaces the end whose value has its sign; when the same end is
+        # replaced twice in a row the other end's value is halved (Illinois: no stagnation).
+        at_hi = later & (jnp.sign(g) == jnp.sign(s.g_hi))
+        at_lo = later & ~at_hi
+        g_lo = jnp.where(at_hi & (s.side == 1), 0.5 * s.g_lo, s.g_lo)
+        g_hi = jnp.where(at_lo & (s.side == -1), 0.5 * s.g_hi, s.g_hi)
+        new = BracketState(
+            lo=jnp.where(at_lo, t, s.lo),
+            g_lo=jnp.where(first | at_lo, g, g_lo),
+            hi=jnp.where(at_hi, t, s.hi),
+            g_hi=jnp.where(second | at_hi, g, g_hi),
+            side=jnp.where(at_hi, 1, jnp.where(at_lo, -1, s.side)),
+            g_last=g,
+            step=s.step + 1,
+        )
+        # Until both ends are known the estimate is the step's end (diffrax's y0).
+        return jnp.where(later, t, s.hi), new, aux
+
+    def terminate(self, fn, y, args, options, state, tags):
+        del fn, args, options, tags
+        s = state
+        no_change = (s.step == 2) & (jnp.sign(s.g_lo) * jnp.sign(s.g_hi) > 0)
+        narrow = jnp.abs(s.hi - s.lo) < self.atol + self.rtol * jnp.abs(y)
+        done = (s.step >= 3) & (narrow | (s.g_last == 0))
+        return done | no_change, optx.RESULTS.successful
+
+    def postprocess(self, fn, y, aux, args, options, state, tags, result):
+        del fn, args, options, state, tags, result
+        return y, aux, {}
+
+
+def diffrax_event(events, phased: bool, flat):
+    """One diffrax Event: [phase end (if phased)] + the user events, fired ones masked; the
+    solver's state is the flat vector of `flat`."""
+
+    def diag_at(t, y, args):
+        vehicle, env, phase = args[0], args[1], args[2]
+        return DiagnosticsView(t, y, vehicle, env, phase)
+
+    def phase_end(t, y, args, **kwargs):
+        vehicle, phase, t_phase = args[0], args[2], args[3]
+        y = flat.unflatten(y)
+        return vehicle.phase_end(phase, t, y, diag_at(t, y, args), t_phase)
+
+    def make(k, ev):
+        def cond(t, y, args, **kwargs):
+            fired = args[4]
+            y = flat.unflatten(y)
+            return jnp.where(fired[k], 1.0, ev.condition(t, y, diag_at(t, y, args)))
+
+        return cond
+
+    conds = [phase_end] if phased else []
+    conds += [make(k, e) for k, e in enumerate(events)]
+    if not conds:
+        return None
+    return diffrax.Event(
+        cond_fn=conds,
+        # The bracket is closed to atol + rtol t = 1e-8 s (+ 1e-12 t); the returned time, the
+        # last Illinois point, is far closer to the root (the closed-form tests measure
+        # 1e-15 - 3e-10 s). Unlike optx.Newton, which also needed |c| < atol in the
+        # condition's own units and, at atol 1e-12, never converged on the ellipsoid's
+        # round-off (geodetic height ~1e-9 m), the bracket test has no such floor.
+        root_finder=EventRootFinder(rtol=1e-12, atol=1e-8),
+        direction=([False] if phased else []) + [e.direction for e in events],
+    )
+
+
+def status(result, finite):
+    """The `FlightStatus` code of a segment: diffrax's `result`, or nonfinite unless `finite`
+    (the segment's end state is)."""
+    code = jnp.where(
+        result == diffrax.RESULTS.successful,
+        FlightStatus.ok.value,
+        jnp.where(
+            result == diffrax.RESULTS.event_occurred,
+            FlightStatus.event.value,
+            jnp.where(
+                result == diffrax.RESULTS.max_steps_reached,
+                FlightStatus.max_steps.value,
+                FlightStatus.solver_failed.value,
+            ),
+        ),
+    )
+    return jnp.where(finite, code, FlightStatus.nonfinite.value)
