@@ -22,7 +22,12 @@ choices are wrong for them, and `import launchjax` changes all three:
       Falcon 9 Monte Carlo chunk of 256                   118 -> 128 flights/s
       NESC 06 Monte Carlo chunk of 64                     2574 -> 5113 flights/s
 
-  Results agree to round-off (the tuning loss to 7e-11 relative).
+  Results agree to round-off (the tuning loss to 7e-11 relative). One exception was found,
+  at LLVM's optimisation level 0 only (``--xla_backend_optimization_level=0``, which the test
+  suite uses to compile faster, never the default): a `lax.cond` variant of
+  `LaunchVehicle.phase_end` gave a reverse-mode gradient 1.1e-4 off (relative) with this flag,
+  right without it and at levels 1 and 2 (jaxlib 0.10.2, 2026-12-18; launchjax's own code has
+  no such `lax.cond`, and the suite checks one gradient at XLA's default level too).
 
 - **No YNNPACK kernels for small matrix products** (``--xla_cpu_experimental_ynn_fusion_type=``,
   an empty list). XLA's CPU compiler hands matrix products to the YNNPACK library as "custom

@@ -8,10 +8,13 @@ run never depends on an earlier one; the user's own cache is never touched.
 
 The suite is bound by XLA compilation (hundreds of distinct programs, each run a few times),
 so it compiles with LLVM's backend optimisation off: measured on the Falcon 9 ascent, compile
-26.6 s -> 12.2 s and a warm flight 42 ms -> 63 ms. Results agree to round-off; the
-benchmarks and users keep XLA's default. Subprocesses (the CLI tests, the notebook kernels,
-the benchmark smoke runs) inherit it through the environment. Set XLA_FLAGS yourself to
-test with other flags (e.g. XLA_FLAGS= for XLA's defaults).
+26.6 s -> 12.2 s and a warm flight 42 ms -> 63 ms. The benchmarks and users keep XLA's
+default. The results agreed to round-off where compared, but need not: a `lax.cond` variant
+of `LaunchVehicle.phase_end` gave a gradient 1.1e-4 off at this level only (2026-12-18), so
+one gradient check also runs under XLA's default (`test_xla_default_optimisation.py`).
+Subprocesses (the CLI tests, the notebook kernels, the benchmark smoke runs) inherit it
+through the environment. Set XLA_FLAGS yourself to test with other flags (e.g. XLA_FLAGS=
+for XLA's defaults).
 """
 
 import os
@@ -32,6 +35,7 @@ def pytest_configure(config):
 # worker running alone at the end.
 LONGEST_FIRST = [
     "test_notebook_tuning.py",
+    "test_xla_default_optimisation.py",
     "test_benchmarks.py",
     "test_tuning_falcon.py",
     "test_readme.py",
