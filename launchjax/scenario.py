@@ -33,6 +33,7 @@ rate in one line.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import pathlib
 import tomllib
@@ -99,9 +100,7 @@ class Scenario:
         kwargs = self.options() | overrides
         y0 = self.y0 if y0 is None else y0
         traj = programs.call("simulate", _flight, _flight_jit, self.vehicle, self.env, y0, **kwargs)
-        # dataclasses.replace, not eqx.tree_at (which flattens the whole trajectory): NESC
-        # 06's call 0.64-0.97 against 0.95-1.29 ms (interleaved runs, 2026-12-14).
-        return dataclasses.replace(traj, vehicle=self.vehicle, env=self.env)
+        return _with_models(traj, self.vehicle, self.env)
 
 
 def _flight(vehicle, env, y0, **kwargs) -> Trajectory:
@@ -113,6 +112,20 @@ def _flight(vehicle, env, y0, **kwargs) -> Trajectory:
     medians of 101 on the 2-core VM, 2026-12-14).
     """
     return dataclasses.replace(simulate(vehicle, env, y0, **kwargs), vehicle=None, env=None)
+
+
+def _with_models(traj: Trajectory, vehicle, env) -> Trajectory:
+    """`traj` with its `vehicle` and `env` fields set, a shallow copy.
+
+    Not `dataclasses.replace` or `eqx.tree_at`: an equinox Module's constructor flattens
+    the whole new trajectory (models included) to check it, and `tree_at` flattens and
+    rebuilds it; the copy sets two fields of a trajectory that was built already. Per call,
+    Falcon 9: 0.26-0.43 ms (`replace`; `tree_at` more) against 0.016 ms (2026-12-18).
+    """
+    out = copy.copy(traj)
+    object.__setattr__(out, "vehicle", vehicle)  # a frozen dataclass's fields, set once
+    object.__setattr__(out, "env", env)
+    return out
 
 
 _flight_jit = eqx.filter_jit(_flight)
