@@ -120,6 +120,7 @@ def single_flight(records) -> list[str]:
         ("trace+lower [s]", "cold.lower_s"),
         ("XLA [s]", "cold.xla_compile_s"),
         ("warm-cache compile [s]", "warm_cache_compile_s"),
+        ("warm-cache first flight [s]", "warm_cache.first_flight_s"),
         ("cold start [s]", "cold.start_s"),
         ("warm-cache start [s]", "warm_cache_start_s"),
         ("status", "status"),

@@ -134,7 +134,10 @@ def readme_table(records, m: dict, docs_link: str) -> list[str]:
         if r.get("vf_evals") is not None:
             text += f", {r['vf_evals']} f-evals"
         text += f"; compile {fmt(r.get('compile_s'))} s cold"
-        if r.get("warm_cache_compile_s") is not None:
+        if r.get("warm_cache_first_flight_s") is not None:  # since 2026-12-18
+            text += f", first flight {fmt(r['warm_cache_first_flight_s'])} s from the cache"
+            text += f" (fresh-process start {fmt(r.get('warm_cache_start_s'))} s)"
+        elif r.get("warm_cache_compile_s") is not None:
             text += f", {fmt(r['warm_cache_compile_s'])} s from the cache"
             text += f" (fresh-process start {fmt(r.get('warm_cache_start_s'))} s)"
         rows.append((f"single flight, {r['scenario']}", text))

@@ -16,16 +16,20 @@ Per scenario, two fresh Python processes share a new, empty compilation-cache di
    timed).
 2. warm cache: the same in a new process, which loads the stored program and the executable.
 
-Per process: `import_s`, `load_s`, `program` ("stored": traced and stored; "loaded": read
-from the store; "traced": not storable), `first_flight_s` (the first flight's wall time, with
-its CPU time `first_flight_cpu_s`) and, within it, `lower_s` (tracing and lowering) and
-`xla_compile_s` (compile or cache load) as JAX's `jax.monitoring` duration events give them;
-`start_s`, the wall time from launching the process to the first flight's result (what
-`launchjax run` waits before it can write anything), plus the persistent-cache hits and misses
-of the first flight. `compile_s` = `lower_s` + `xla_compile_s` of the cold process. Prints one
-JSON line per scenario and a table; the issue's targets (warm flight <= 5 ms, cold compile
-<= 10 s, warm-cache start <= 2 s) are reported, not asserted. `--smoke` (for the tests: the
-smallest run that exercises the script): NESC 06, 3 repeats, evaluations not counted.
+Per process: `import_s`, `load_s`, `program` ("stored": traced and stored; "loaded": read from
+the store; "traced": not storable), `executable` ("loaded": the program's stored executable was
+run; "compiled": XLA compiled it or JAX's cache had it), `first_flight_s` (the first flight's
+wall time, with its CPU time `first_flight_cpu_s`) and, within it, `lower_s` (tracing and
+lowering) and `xla_compile_s` (compile or cache load) as JAX's `jax.monitoring` duration events
+give them (a process that loads a stored executable, `launchjax.programs`, neither lowers nor
+compiles: both 0, and the load is in `first_flight_s`, also recorded as
+`warm_cache_first_flight_s`); `start_s`, the wall time from launching the process to the first
+flight's result (what `launchjax run` waits before it can write anything), plus the
+persistent-cache hits and misses of the first flight. `compile_s` = `lower_s` + `xla_compile_s`
+of the cold process. Prints one JSON line per scenario and a table; the issue's targets (warm
+flight <= 5 ms, cold compile <= 10 s, warm-cache start <= 2 s) are reported, not asserted.
+`--smoke` (for the tests: the smallest run that exercises the script): NESC 06, 3 repeats,
+evaluations not counted.
 """
 
 from __future__ import annotations
@@ -140,6 +144,7 @@ def measure_process(name: str, repeats: int, count: bool, launched: float) -> di
     args = (scenario.vehicle, scenario.env, scenario.y0)
     key = programs.program_key("simulate", args, scenario.options())
     stored = key is not None and (programs.store_dir() / f"{key}.jaxexport").is_file()
+    executable = key is not None and programs.executable_file(key).is_file()
     durations, before = _durations(), dict(events)
     start, cpu = time.perf_counter(), time.process_time()
     traj = jax.block_until_ready(scenario.simulate())  # what `launchjax run` does
@@ -149,6 +154,7 @@ def measure_process(name: str, repeats: int, count: bool, launched: float) -> di
         "import_s": import_s,
         "load_s": load_s,
         "program": "loaded" if stored else ("stored" if key is not None else "traced"),
+        "executable": "loaded" if executable else "compiled",
         "lower_s": durations["trace"] + durations["lower"],
         "xla_compile_s": durations["xla"],
         "first_flight_s": first_flight_s,
@@ -209,6 +215,7 @@ def measure(name: str, repeats: int, cache_check: bool = True, count: bool = Tru
         warm.pop("machine", None)
         record |= {
             "warm_cache_compile_s": warm["lower_s"] + warm["xla_compile_s"],
+            "warm_cache_first_flight_s": warm["first_flight_s"],
             "warm_cache_start_s": warm["start_s"],
             "warm_cache_hits": warm["cache_hits"],
             "warm_cache": warm,

@@ -28,9 +28,21 @@ back to tracing. Deleting ``programs/`` (or the cache directory) empties the sto
 A stored program is the traced one: the same StableHLO, compiled by XLA to the same
 executable, so the flight is bitwise the same (tested).
 
+The first process that compiles a stored program afresh also keeps its executable
+(``KEY.DIGEST.xla``: `jax.experimental.serialize_executable`, zlib-compressed; DIGEST names
+``XLA_FLAGS``, ``LAUNCHJAX_CPU_THREADS``, every JAX setting and the backend's version). A later
+process loads and runs it without reading the program: no deserialising, lowering, or hashing
+of the lowered module for JAX's cache key. Falcon 9's warm-cache start on the 2-core VM,
+2026-12-18, in interleaved `benchmarks.single_flight` runs: 1.9-2.1 -> 1.7-1.8 s, and NESC
+06's 1.4-1.5 -> 1.2-1.3 s. An executable that JAX loaded from its persistent cache
+is never written: it serialises without its compiled kernels, and one loaded from that fails
+when it runs (jaxlib 0.10.2). So a cache that held a program before its executable was kept
+goes on through JAX's cache. An executable file that does not load is removed.
+
 Each stored program is two files: the serialised program and, in a pickle, the structure of its
-output. Loading a pickle runs code, as loading JAX's executables does: keep the cache
-directory private (it is created with mode 0700, see `launchjax.cache`).
+output (and, once compiled afresh, its executable). Loading a pickle runs code, as loading
+JAX's executables does: keep the cache directory private (it is created with mode 0700,
+see `launchjax.cache`).
 """
 
 from __future__ import annotations
@@ -44,6 +56,7 @@ import pickle
 import re
 import sys
 import warnings
+import zlib
 from collections.abc import Callable
 from typing import Any
 
@@ -52,7 +65,7 @@ import jax
 
 from launchjax.cache import error_checks_cached
 
-__all__ = ["call", "store_dir", "program_key"]
+__all__ = ["call", "store_dir", "program_key", "executable_file"]
 
 _SUBDIR = "programs"
 _PLAIN = (str, int, float, bool, complex, type(None))
@@ -138,18 +151,111 @@ def program_key(name: str, args: tuple, kwargs: dict) -> str | None:
 
 
 class _Stored:
-    """A program of fixed argument structure: `exported.call` over the arrays of the
-    arguments, its array outputs put back into the output's structure."""
+    """A program of fixed argument structure: its executable over the arrays of the
+    arguments, the array outputs put back into the output's structure.
 
-    def __init__(self, compiled: Callable, skeleton: Any, is_array: list[bool]):
-        self.compiled = compiled
+    The executable is the one read from the program's executable file (`_read_executable`),
+    or else compiled from the stored program at the first call (through JAX's persistent
+    cache, as a traced program would be) and written there (`_compile`).
+    """
+
+    def __init__(self, exported, executable, skeleton: Any, is_array: list[bool], path):
+        self.exported, self.executable, self.path = exported, executable, path
         leaves, self.treedef = jax.tree.flatten(skeleton)  # arrays' places hold 0
         self.parts = list(zip(is_array, leaves))
 
     def __call__(self, arrays):
-        out = iter(self.compiled(*arrays))
+        if self.executable is None:
+            self.executable = _compile(self.exported, self.path, arrays)
+        out = iter(self.executable(*arrays))
         leaves = [next(out) if is_array else value for is_array, value in self.parts]
         return jax.tree.unflatten(self.treedef, leaves)
+
+
+def _executable_digest() -> str:
+    """What an executable depends on beyond its program: XLA's flags as this process
+    created its client (launchjax's own are in the cache directory's name), the CPU pool
+    size, every JAX setting, and the backend's version."""
+    from launchjax import xla_flags
+
+    h = hashlib.sha256()
+    h.update(repr(os.environ.get("XLA_FLAGS", "")).encode())
+    h.update(repr(xla_flags.added()).encode())
+    h.update(repr(os.environ.get("LAUNCHJAX_CPU_THREADS", "")).encode())
+    h.update(repr(sorted(jax.config.values.items(), key=lambda kv: kv[0])).encode())
+    client = jax.devices()[0].client
+    h.update(f"{client.platform} {client.platform_version}".encode())
+    return h.hexdigest()[:16]
+
+
+def _executable_path(path: pathlib.Path) -> pathlib.Path:
+    return path.with_suffix(f".{_executable_digest()}.xla")
+
+
+def executable_file(key: str) -> pathlib.Path | None:
+    """The file that holds (or would hold) the executable of the program `key`
+    (`program_key`) for this process's settings; None while the store is off."""
+    directory = store_dir()
+    return None if directory is None else _executable_path(directory / key)
+
+
+def _read_executable(path: pathlib.Path) -> Callable | None:
+    from jax.experimental import serialize_executable
+
+    if not path.is_file():
+        return None
+    try:
+        blob, in_tree, out_tree = pickle.loads(zlib.decompress(path.read_bytes()))
+        return serialize_executable.deserialize_and_load(blob, in_tree, out_tree)
+    except Exception:  # noqa: BLE001 - damaged: removed (`_compile` may write it again)
+        path.unlink(missing_ok=True)
+        return None
+
+
+_HITS = [0]
+
+
+def _count_hit(event: str, **kwargs) -> None:
+    if event.endswith("/compilation_cache/cache_hits"):
+        _HITS[0] += 1
+
+
+def _cache_hits() -> int:
+    """How many executables this process has loaded from JAX's persistent cache so far
+    (from the first call on: `jax.monitoring` events)."""
+    if not _HITS[1:]:
+        jax.monitoring.register_event_listener(_count_hit)
+        _HITS.append(True)
+    return _HITS[0]
+
+
+def _compile(exported, path: pathlib.Path, arrays: list) -> Callable:
+    """The stored program `exported` compiled for `arrays`, its executable written next to
+    the program (`_executable_path`) for the next process.
+
+    A warm start that reads it skips deserialising the program, lowering its call and
+    computing JAX's cache key for it (serialising the lowered module and hashing it). The
+    file is the serialised executable (`jax.experimental.serialize_executable`),
+    zlib-compressed (~5 x smaller; 3 ms to decompress NESC 06's 1.3 MB).
+    """
+    from jax.experimental import serialize_executable
+
+    hits = _cache_hits()
+    compiled = jax.jit(exported.call).lower(*arrays).compile()
+    if _cache_hits() != hits:
+        # Loaded from JAX's persistent cache: such an executable serialises without its
+        # compiled kernels, and one loaded from that fails when run ("NOT_FOUND: Function
+        # ... not found", jaxlib 0.10.2). Only a freshly compiled one is written.
+        return compiled
+    where = _executable_path(path)
+    try:
+        data = zlib.compress(pickle.dumps(serialize_executable.serialize(compiled)), 1)
+        tmp = where.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_bytes(data)
+        os.replace(tmp, where)
+    except Exception as err:  # noqa: BLE001 - not serialisable, or not writable: run it anyway
+        warnings.warn(f"launchjax: executable not stored ({where}: {err})", stacklevel=4)
+    return compiled
 
 
 _LOADED: dict[tuple, _Stored | None] = {}
@@ -193,11 +299,14 @@ def _read(path: pathlib.Path) -> tuple[bytes, tuple] | None:
     return blob, out
 
 
-def _program(blob: bytes, out: tuple) -> _Stored | None:
+def _program(blob: bytes, out: tuple, path: pathlib.Path) -> _Stored | None:
+    """The program stored at `path` (`blob`, its output's description `out`): its executable
+    when one is stored and loads, else the deserialised program; None when damaged."""
     try:
-        exported = jax.export.deserialize(bytearray(blob))
         skeleton, is_array = out
-        return _Stored(jax.jit(exported.call), skeleton, is_array)
+        executable = _read_executable(_executable_path(path))
+        exported = None if executable is not None else jax.export.deserialize(bytearray(blob))
+        return _Stored(exported, executable, skeleton, is_array, path)
     except Exception:  # noqa: BLE001 - a damaged file
         return None
 
@@ -206,7 +315,7 @@ def _load(name: str, fn: Callable, args: tuple, kwargs: dict, path: pathlib.Path
     """The program stored at `path`; else `fn` exported and stored there (a damaged one
     replaced); None when that fails too (the caller traces)."""
     found = _read(path)
-    program = None if found is None else _program(*found)
+    program = None if found is None else _program(*found, path)
     if program is not None:
         return program
     try:
@@ -218,7 +327,7 @@ def _load(name: str, fn: Callable, args: tuple, kwargs: dict, path: pathlib.Path
         _write(path, blob, out)
     except OSError as err:
         warnings.warn(f"launchjax: {name} not stored ({path}: {err})", stacklevel=3)
-    return _program(blob, out)
+    return _program(blob, out, path)
 
 
 def call(name: str, fn: Callable, jitted: Callable, *args, **kwargs):
@@ -252,7 +361,10 @@ def _signature(name: str, treedef, leaves: list):
     static values and the arrays' shapes and dtypes of the flattened arguments), or None when
     it is not hashable."""
     parts = tuple(
-        (leaf.shape, leaf.dtype) if eqx.is_array(leaf) else (type(leaf), leaf) for leaf in leaves
+        (leaf.shape, leaf.dtype, getattr(leaf, "weak_type", False))
+        if eqx.is_array(leaf)
+        else (type(leaf), leaf)
+        for leaf in leaves
     )
     signature = (name, treedef, parts)
     try:

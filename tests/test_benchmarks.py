@@ -95,8 +95,10 @@ def test_smoke_run_prints_valid_records(smoke, name):
         assert checked, f"{name}: no {what!r} record"
         for r in checked:
             assert fields <= set(r), f"{name}: missing {fields - set(r)}"
-    if name == "single_flight":  # the second process loads the flight from the cache
-        assert all(r["warm_cache_hits"] >= 1 for r in mine)
+    if name == "single_flight":  # the second process loads the flight's stored executable
+        assert all(r["warm_cache"]["executable"] == "loaded" for r in mine)
+        assert all(r["cold"]["executable"] == "compiled" for r in mine)
+        assert all(r["warm_cache"]["xla_compile_s"] == 0.0 for r in mine)
 
 
 def test_suite_record_and_exit_status(smoke):

@@ -55,6 +55,7 @@ def test_a_stored_program_flies_the_traced_flight_exactly(nesc):
     key = _key(nesc)
     assert (programs.store_dir() / f"{key}.jaxexport").is_file()
     assert (programs.store_dir() / f"{key}.out").is_file()
+    assert len(list(programs.store_dir().glob(f"{key}.*.xla"))) == 1  # its executable
     assert type(stored) is type(_traced(nesc))
 
 
@@ -110,6 +111,8 @@ def test_a_damaged_program_is_traced_again_and_replaced(nesc, monkeypatch):
     nesc.simulate()
     path = programs.store_dir() / f"{_key(nesc)}.jaxexport"
     path.write_bytes(b"not a program")
+    for executable in programs.store_dir().glob(f"{_key(nesc)}.*.xla"):
+        executable.unlink()  # else the executable is run and the program never read
     monkeypatch.setattr(programs, "_LOADED", {})
     _assert_same(nesc.simulate(), _traced(nesc))
     # The file now holds a program again: it is read, not exported.
@@ -120,13 +123,36 @@ def test_a_damaged_program_is_traced_again_and_replaced(nesc, monkeypatch):
         _assert_same(nesc.simulate(), _traced(nesc))
 
 
+def test_a_damaged_executable_is_removed_and_the_program_compiled(nesc, monkeypatch):
+    nesc.simulate()
+    path = programs._executable_path(programs.store_dir() / _key(nesc))
+    path.write_bytes(b"not an executable")  # (an earlier test may have removed the real one)
+    monkeypatch.setattr(programs, "_LOADED", {})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        _assert_same(nesc.simulate(), _traced(nesc))
+    # Compiled from the stored program, which JAX's persistent cache held: an executable
+    # loaded from that cache does not serialise whole, so none is written in its place.
+    assert not path.exists()
+
+
+def test_executables_are_kept_apart_by_xla_flags(monkeypatch):
+    before = programs._executable_digest()
+    monkeypatch.setenv("XLA_FLAGS", os.environ.get("XLA_FLAGS", "") + " --xla_dump_to=/dev/null")
+    assert programs._executable_digest() != before
+    monkeypatch.setenv("LAUNCHJAX_CPU_THREADS", "7")
+    assert programs._executable_digest() != before
+
+
 _CHILD = """
 import json, sys, warnings
+import jax
 import launchjax
 from launchjax import programs
 from launchjax.cli import builtin_scenarios
 if sys.argv[1] == "load":
     programs._export = None  # a second export would fail (and warn): the program is read
+    jax.export.deserialize = None  # and so would reading it: its executable is loaded
 warnings.simplefilter("error")
 traj = launchjax.load_scenario(builtin_scenarios()["nesc_06"]).simulate()
 files = sorted(p.name for p in programs.store_dir().iterdir())
@@ -147,7 +173,8 @@ def test_a_second_process_flies_the_stored_program(tmp_path):
         return json.loads(proc.stdout.strip().splitlines()[-1])
 
     first, second = run("store"), run("load")
-    assert len(first["files"]) == 2 and first["files"] == second["files"]
+    assert first["files"] == second["files"]
+    assert [name.split(".")[-1] for name in first["files"]] == ["xla", "jaxexport", "out"]
     assert second["r"] == first["r"] and second["t"] == first["t"]
     # Tracing needs diffrax; flying the stored program does not import it (`launchjax._solve`).
     assert first["solver_modules"] == ["diffrax", "lineax", "optimistix"]
