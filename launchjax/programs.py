@@ -31,13 +31,13 @@ executable, so the flight is bitwise the same (tested).
 The first process that compiles a stored program afresh also keeps its executable
 (``KEY.DIGEST.xla``: `jax.experimental.serialize_executable`, zlib-compressed; DIGEST names
 ``XLA_FLAGS``, ``LAUNCHJAX_CPU_THREADS``, every JAX setting and the backend's version). A later
-process loads and runs it without reading the program: no deserialising, lowering, or hashing
-of the lowered module for JAX's cache key. Falcon 9's warm-cache start on the 2-core VM,
-2026-12-18, in interleaved `benchmarks.single_flight` runs: 1.9-2.1 -> 1.7-1.8 s, and NESC
-06's 1.4-1.5 -> 1.2-1.3 s. An executable that JAX loaded from its persistent cache
-is never written: it serialises without its compiled kernels, and one loaded from that fails
-when it runs (jaxlib 0.10.2). So a cache that held a program before its executable was kept
-goes on through JAX's cache. An executable file that does not load is removed.
+process loads and runs it without reading the program: no deserialising, lowering, or hashing of
+the lowered module for JAX's cache key. Falcon 9's warm-cache start on the 2-core VM,
+2026-12-18, in `benchmarks.single_flight` runs before and after (not interleaved): 1.9-2.1 ->
+1.7-1.8 s, and NESC 06's 1.4-1.5 -> 1.2-1.3 s. An executable that JAX loaded from its persistent
+cache is never written: it serialises without its compiled kernels, and one loaded from that
+fails when it runs (jaxlib 0.10.2). So a cache that held a program before its executable was
+kept goes on through JAX's cache. An executable file that does not load is removed.
 
 Each stored program is two files: the serialised program and, in a pickle, the structure of its
 output (and, once compiled afresh, its executable). Loading a pickle runs code, as loading
@@ -212,21 +212,21 @@ def _read_executable(path: pathlib.Path) -> Callable | None:
         return None
 
 
-_HITS = [0]
+_HITS = {"count": 0, "listening": False}
 
 
 def _count_hit(event: str, **kwargs) -> None:
     if event.endswith("/compilation_cache/cache_hits"):
-        _HITS[0] += 1
+        _HITS["count"] += 1
 
 
 def _cache_hits() -> int:
-    """How many executables this process has loaded from JAX's persistent cache so far
-    (from the first call on: `jax.monitoring` events)."""
-    if not _HITS[1:]:
+    """How many executables this process has loaded from JAX's persistent cache since this
+    was first called (`jax.monitoring` events)."""
+    if not _HITS["listening"]:
         jax.monitoring.register_event_listener(_count_hit)
-        _HITS.append(True)
-    return _HITS[0]
+        _HITS["listening"] = True
+    return _HITS["count"]
 
 
 def _compile(exported, path: pathlib.Path, arrays: list) -> Callable:
