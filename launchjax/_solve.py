@@ -19,16 +19,6 @@ import optimistix as optx
 from launchjax.dynamics import DiagnosticsView
 from launchjax.trajectory import FlightStatus
 
-SOLVERS = {
-    "tsit5": diffrax.Tsit5,
-    "dopri5": diffrax.Dopri5,
-    "dopri8": diffrax.Dopri8,
-    "bosh3": diffrax.Bosh3,
-    "heun": diffrax.Heun,
-    "euler": diffrax.Euler,
-}
-"""The classes of `launchjax.simulate.SOLVERS`' names."""
-
 
 class SortedJumps(diffrax.ClipStepSizeController):
     """diffrax's `ClipStepSizeController`, its jump times sorted once (when it is made).

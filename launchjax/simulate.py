@@ -38,23 +38,29 @@ __all__ = ["simulate", "Tolerance", "SOLVERS"]
 class _Solvers(Mapping):
     """Solver name -> diffrax solver class; diffrax is imported at the first lookup."""
 
-    _names = ("tsit5", "dopri5", "dopri8", "bosh3", "heun", "euler")
+    _classes = {
+        "tsit5": "Tsit5",
+        "dopri5": "Dopri5",
+        "dopri8": "Dopri8",
+        "bosh3": "Bosh3",
+        "heun": "Heun",
+        "euler": "Euler",
+    }
 
     def __getitem__(self, name: str):
-        if name not in self._names:
-            raise KeyError(name)
-        from launchjax import _solve  # diffrax: imported at first use (`launchjax._solve`)
+        class_name = self._classes[name]
+        import diffrax  # imported at first use (why: `launchjax._solve`)
 
-        return _solve.SOLVERS[name]
+        return getattr(diffrax, class_name)
 
     def __iter__(self) -> Iterator[str]:
-        return iter(self._names)
+        return iter(self._classes)
 
     def __len__(self) -> int:
-        return len(self._names)
+        return len(self._classes)
 
     def __repr__(self) -> str:
-        return f"SOLVERS{self._names}"
+        return f"SOLVERS{tuple(self._classes)}"
 
 
 SOLVERS = _Solvers()
@@ -206,7 +212,7 @@ def simulate(
     terminal = jnp.array([e.terminal for e in events], dtype=bool)
     n_segments = n_phases + sum(not e.terminal for e in events)
     event = solve.diffrax_event(events, phased=n_phases > 1, flat=flat)
-    solver_obj = solve.SOLVERS[solver]()
+    solver_obj = SOLVERS[solver]()
     term = diffrax.ODETerm(traced_once(_FlatField(vector_field, flat)))
 
     def segment(carry, _):
