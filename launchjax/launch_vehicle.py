@@ -22,7 +22,12 @@ solver as jump times.
 Thrust per stage (see `propulsion`): T = n_eff tau (T_vac - p_a A_e) along the gimbal
 direction u(pitch, yaw) + misalignment, acting at the gimbal point: M = (r_g - r_cg) x F.
 The gimbal (pitch, yaw) pair is an integrated actuator state (`tvc.GimbalActuator`) driven by
-the vehicle's `command` (open loop, or a control law); a roll moment comes with it.
+the vehicle's `command` (open loop, or a control law); a roll moment comes with it. The
+actuator moves only while its stage burns: with the engine off it holds where it was (as
+hydraulic TVC powered by the engine's turbopump does, Merlin's among them), and a stage that
+separates hands a centred gimbal to the next one. Without thrust the gimbal has no effect on
+the flight, and a lag that kept integrating would still bound the solver's step to ~3 x its
+time constant through every coast (falcon9_ft: 661 -> 550 steps with the hold).
 """
 
 from __future__ import annotations
@@ -243,7 +248,12 @@ class LaunchVehicle(AbstractVehicle):
         separate_now = (phase % 2 == 1) & (coast <= 0) & (k < len(self.stages) - 1)
         drop = separate | separate_now
         next_phase = jnp.where(separate_now, phase + 2, phase + 1)
-        state = eqx.tree_at(lambda s: s.m, state, jnp.where(drop, state.m - dry, state.m))
+        state = eqx.tree_at(
+            lambda s: (s.m, s.extra),
+            state,
+            # The next stage's engine starts with its gimbal centred.
+            (jnp.where(drop, state.m - dry, state.m), jnp.where(drop, 0.0, state.extra)),
+        )
         return next_phase, state
 
     def jump_times(self):
@@ -282,7 +292,8 @@ class LaunchVehicle(AbstractVehicle):
                 force_b=aero_f + thrust_b,
                 moment_b=aero_m + jnp.cross(lever, thrust_b) + jnp.stack([roll_moment, 0, 0]),
                 m_dot=m_dot,
-                extra_dot=stage.actuator.rate(state.extra, command),
+                # The actuator moves only while its engine burns (see the module docstring).
+                extra_dot=jnp.where(burning, stage.actuator.rate(state.extra, command), 0.0),
                 aero_force_b=aero_f,
                 aero_moment_b=aero_m,
                 thrust_b=thrust_b,

@@ -20,6 +20,8 @@ pushes the tail towards +z and gives a positive (nose-up) pitching moment, posit
 Actuator (per axis): first-order lag with time constant tau and rate limit, applied smoothly
 so it can be differentiated:  x' = rate_max tanh((sat(cmd) - x) / (tau rate_max)), where the
 command is limited to the cone |(pitch, yaw)| <= delta_max by a smooth radial saturation.
+A `LaunchVehicle` moves its stages' actuators only while they burn, and holds them otherwise
+(`launchjax.launch_vehicle`).
 """
 
 from __future__ import annotations

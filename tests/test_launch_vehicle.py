@@ -638,6 +638,58 @@ def test_vehicle_file_gimbal_commands_and_misalignment():
     assert 50.0 in set(np.asarray(vehicle.jump_times()).tolist())
 
 
+@eqx.filter_jit
+def _run_to(vehicle, env, y0, t1):
+    return lj.simulate(vehicle, env, y0, t1=t1, ts=TS, events=(), tolerance=TOL)
+
+
+def test_actuator_holds_while_the_engine_is_off_and_the_next_stage_starts_centred():
+    # A constant gimbal command: the actuator follows it while a stage burns, holds where it
+    # was through the coast (its derivative is zero, so it is bitwise constant), and the next
+    # stage's engine starts centred. With a 10 ms lag, a lag that kept integrating through the
+    # coasts would bound the step to ~35 ms (Tsit5's stability): ~500 steps for the last 17 s
+    # of coast. Held, they take a few.
+    env = _environment()
+    vehicle = _vehicle(delta=0.02, kappa=0.5)
+    for k in range(2):
+        # Inertia 1e9 x: the deflected thrust's torque must not spin the vehicle (a spin
+        # would set the steps instead).
+        mp = vehicle.stages[k].massprops
+        vehicle = eqx.tree_at(
+            lambda v, k=k: (
+                v.stages[k].actuator.time_constant,
+                v.stages[k].massprops.inertia_empty,
+                v.stages[k].massprops.inertia_full,
+            ),
+            vehicle,
+            (jnp.asarray(1e-2), mp.inertia_empty * 1e9, mp.inertia_full * 1e9),
+        )
+    y0 = _pad(env, vehicle)
+    short, traj = (_run_to(vehicle, env, y0, jnp.asarray(t)) for t in (43.0, T1))
+    assert traj.status_name() == "ok" and short.status_name() == "ok"
+    ev = traj.events
+    # What the actuator settles to: the command after its smooth cone limit.
+    command = vehicle.stages[0].actuator.limit(
+        jnp.stack(lj.tvc.pitch_yaw_from_delta_kappa(0.02, 0.5))
+    )
+    gimbal = np.asarray(traj.ys.extra)
+    t = np.asarray(TS)
+    in_coast = (t > float(ev["burnout_1"].t)) & (t < float(ev["separation_1"].t))
+    after = t > float(ev["burnout_2"].t)
+    assert in_coast.sum() >= 3 and after.sum() >= 30
+    np.testing.assert_allclose(ev["burnout_1"].state.extra, command, rtol=1e-9)
+    np.testing.assert_array_equal(
+        gimbal[in_coast], np.broadcast_to(ev["burnout_1"].state.extra, (in_coast.sum(), 2))
+    )
+    np.testing.assert_array_equal(ev["separation_1"].state.extra, np.zeros(2))
+    np.testing.assert_allclose(ev["burnout_2"].state.extra, command, rtol=1e-9)
+    np.testing.assert_array_equal(
+        gimbal[after], np.broadcast_to(ev["burnout_2"].state.extra, (after.sum(), 2))
+    )
+    extra_steps = int(traj.num_steps) - int(short.num_steps)
+    assert 0 < extra_steps < 100, extra_steps
+
+
 # --- Known problem in simulate.py --------------------------------------------------------------
 
 
