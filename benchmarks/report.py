@@ -126,11 +126,23 @@ def header(m: dict) -> list[str]:
     return lines + [""]
 
 
+def _minima_ratio(r: dict, mode: str) -> str:
+    """'; minima: R x' -- the gradient's cost over the loss's from their fastest calls, which a
+    busy host moves less than the medians -- or '' without them."""
+    grad, loss = r.get(f"{mode}_min_s"), r.get("loss_min_s")
+    if grad is None or not loss:
+        return ""
+    return f"; minima {fmt(grad / loss)} x"
+
+
 def readme_table(records, m: dict, docs_link: str) -> list[str]:
     """The compact table of headline numbers."""
     rows = []
     for r in by_what(records, "single_flight"):
-        text = f"{fmt(get(r, ms('median_s')))} ms warm, {r.get('solver_steps', '-')} steps"
+        text = f"{fmt(get(r, ms('median_s')))} ms warm"
+        if r.get("min_s") is not None:  # a noisy host shows in the median, less in the min
+            text += f" (min {fmt(get(r, ms('min_s')))})"
+        text += f", {r.get('solver_steps', '-')} steps"
         if r.get("vf_evals") is not None:
             text += f", {r['vf_evals']} f-evals"
         text += f"; compile {fmt(r.get('compile_s'))} s cold"
@@ -144,7 +156,7 @@ def readme_table(records, m: dict, docs_link: str) -> list[str]:
     for r in by_what(records, "gradient_cost"):
         parts = [
             f"{mode} {fmt(get(r, ms(f'{mode}_median_s')))} ms "
-            f"({fmt(r.get(f'{mode}_over_loss'))} x a flight)"
+            f"({fmt(r.get(f'{mode}_over_loss'))} x a flight{_minima_ratio(r, mode)})"
             for mode in ("reverse", "forward")
             if r.get(f"{mode}_median_s") is not None
         ]
