@@ -249,10 +249,7 @@ def _compile(exported, path: pathlib.Path, arrays: list) -> Callable:
         return compiled
     where = _executable_path(path)
     try:
-        data = zlib.compress(pickle.dumps(serialize_executable.serialize(compiled)), 1)
-        tmp = where.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_bytes(data)
-        os.replace(tmp, where)
+        _replace(where, zlib.compress(pickle.dumps(serialize_executable.serialize(compiled)), 1))
     except Exception as err:  # noqa: BLE001 - not serialisable, or not writable: run it anyway
         warnings.warn(f"launchjax: executable not stored ({where}: {err})", stacklevel=4)
     return compiled
@@ -282,12 +279,18 @@ def _export(fn: Callable, args: tuple, kwargs: dict) -> tuple[bytes, tuple]:
     return exported.serialize(), described[0]
 
 
+def _replace(where: pathlib.Path, data: bytes) -> None:
+    """`where` holds `data`, written whole or not at all (a temporary file, then renamed):
+    another process never reads half a file."""
+    tmp = where.with_name(f"{where.name}.{os.getpid()}.tmp")
+    tmp.write_bytes(data)
+    os.replace(tmp, where)
+
+
 def _write(path: pathlib.Path, blob: bytes, out: tuple) -> None:
     path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
     for suffix, data in ((".out", pickle.dumps(out)), (".jaxexport", blob)):
-        tmp = path.with_suffix(f"{suffix}.{os.getpid()}.tmp")
-        tmp.write_bytes(data)
-        os.replace(tmp, path.with_suffix(suffix))  # the program last: it marks a complete pair
+        _replace(path.with_suffix(suffix), data)  # the program last: it marks a complete pair
 
 
 def _read(path: pathlib.Path) -> tuple[bytes, tuple] | None:
