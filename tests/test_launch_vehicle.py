@@ -129,8 +129,8 @@ def _pad(env, vehicle, latitude=0.0):
 
 
 @eqx.filter_jit
-def _run(vehicle, env, y0, ts):
-    return lj.simulate(vehicle, env, y0, t1=T1, ts=ts, events=(), tolerance=TOL)
+def _run(vehicle, env, y0, ts, t1=T1):
+    return lj.simulate(vehicle, env, y0, t1=t1, ts=ts, events=(), tolerance=TOL)
 
 
 @eqx.filter_jit
@@ -638,11 +638,6 @@ def test_vehicle_file_gimbal_commands_and_misalignment():
     assert 50.0 in set(np.asarray(vehicle.jump_times()).tolist())
 
 
-@eqx.filter_jit
-def _run_to(vehicle, env, y0, t1):
-    return lj.simulate(vehicle, env, y0, t1=t1, ts=TS, events=(), tolerance=TOL)
-
-
 def test_actuator_holds_while_the_engine_is_off_and_the_next_stage_starts_centred():
     # A constant gimbal command: the actuator follows it while a stage burns, holds where it
     # was through the coast (its derivative is zero, so it is bitwise constant), and the next
@@ -665,7 +660,7 @@ def test_actuator_holds_while_the_engine_is_off_and_the_next_stage_starts_centre
             (jnp.asarray(1e-2), mp.inertia_empty * 1e9, mp.inertia_full * 1e9),
         )
     y0 = _pad(env, vehicle)
-    short, traj = (_run_to(vehicle, env, y0, jnp.asarray(t)) for t in (43.0, T1))
+    short, traj = (_run(vehicle, env, y0, TS, jnp.asarray(t)) for t in (43.0, T1))
     assert traj.status_name() == "ok" and short.status_name() == "ok"
     ev = traj.events
     # What the actuator settles to: the command after its smooth cone limit.
