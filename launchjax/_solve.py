@@ -134,25 +134,30 @@ def diffrax_event(events, phased: bool, flat):
     """One diffrax Event: [phase end (if phased)] + the user events, fired ones masked; the
     solver's state is the flat vector of `flat`."""
 
-    def diag_at(t, y, args):
-        vehicle, env, phase = args[0], args[1], args[2]
-        return DiagnosticsView(t, y, vehicle, env, phase)
-
-    def phase_end(t, y, args, **kwargs):
-        vehicle, phase, t_phase = args[0], args[2], args[3]
+    def values(t, y, args):
+        vehicle, env, phase, t_phase, fired = args
         y = flat.unflatten(y)
-        return vehicle.phase_end(phase, t, y, diag_at(t, y, args), t_phase)
+        diag = DiagnosticsView(t, y, vehicle, env, phase)
+        out = [vehicle.phase_end(phase, t, y, diag, t_phase)] if phased else []
+        out += [jnp.where(fired[k], 1.0, ev.condition(t, y, diag)) for k, ev in enumerate(events)]
+        return jnp.stack([jnp.asarray(v, dtype=float) for v in out])
 
-    def make(k, ev):
+    # Every condition comes from one nested jit, traced once (at its first call) and shared:
+    # diffrax calls each condition at the solve's start, at every step's end and in the root
+    # find, and, traced one by one, each call traced its own view of the diagnostics (the
+    # phase end alone the whole environment). XLA merges the calls again (they have the same
+    # operands; the optimised Falcon 9 program has 651 kernels either way). Measured (2-core VM, 2026-12-18, five
+    # alternating pairs of fresh processes): tracing the Falcon 9 flight 2.5-3.9 -> 1.8-2.4 s,
+    # the same results to the bit; NESC case 06 (one condition) unchanged.
+    shared = eqx.filter_jit(values)
+
+    def make(k):
         def cond(t, y, args, **kwargs):
-            fired = args[4]
-            y = flat.unflatten(y)
-            return jnp.where(fired[k], 1.0, ev.condition(t, y, diag_at(t, y, args)))
+            return shared(t, y, args)[k]
 
         return cond
 
-    conds = [phase_end] if phased else []
-    conds += [make(k, e) for k, e in enumerate(events)]
+    conds = [make(k) for k in range(int(phased) + len(events))]
     if not conds:
         return None
     return diffrax.Event(

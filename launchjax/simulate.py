@@ -25,7 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from launchjax.constants import WGS84_A
-from launchjax.dynamics import FlightState, evaluate, vector_field
+from launchjax.dynamics import DiagnosticsView, FlightState, vector_field
 from launchjax.environment import Environment
 from launchjax.events import AbstractEvent, EventRecord, GroundImpact
 from launchjax.numerics import check_finite, check_option, is_concrete, require_x64
@@ -289,7 +289,7 @@ def simulate(
     # NaN reaches the solver, its adjoint, or a masked batch loss and its gradient.
     finite0 = _all_finite(y0)
     y0 = _select(finite0, y0, _stand_in(y0))
-    phase0 = vehicle.initial_phase(t0, y0, evaluate(t0, y0, vehicle, env, 0)[1])
+    phase0 = vehicle.initial_phase(t0, y0, DiagnosticsView(t0, y0, vehicle, env, 0))
 
     def rows(n):
         return jax.tree.map(lambda a: jnp.broadcast_to(a, (n,) + jnp.shape(a)), y0)
