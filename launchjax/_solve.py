@@ -146,9 +146,9 @@ def diffrax_event(events, phased: bool, flat):
     # diffrax calls each condition at the solve's start, at every step's end and in the root
     # find, and, traced one by one, each call traced its own view of the diagnostics (the
     # phase end alone the whole environment). XLA merges the calls again (they have the same
-    # operands; the optimised Falcon 9 program has 651 kernels either way). Measured (2-core VM, 2026-12-18, five
-    # alternating pairs of fresh processes): tracing the Falcon 9 flight 2.5-3.9 -> 1.8-2.4 s,
-    # the same results to the bit; NESC case 06 (one condition) unchanged.
+    # operands; the optimised Falcon 9 program has 651 kernels either way). Measured (2-core
+    # VM, 2026-12-18, three alternating pairs of fresh processes): tracing the Falcon 9 flight
+    # 2.5-3.4 -> 1.9-2.4 s, the same flight to the bit; NESC case 06 (one condition) unchanged.
     shared = eqx.filter_jit(values)
 
     def make(k):
