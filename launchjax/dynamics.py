@@ -137,15 +137,16 @@ def evaluate(
 
 
 class DiagnosticsView:
-    """The `Diagnostics` at (t, y), each level computed on first use: what events see.
+    """The `Diagnostics` at (t, y), each level computed on first use: what events (and a
+    vehicle's `initial_phase`) see.
 
     An event condition usually needs a small part of the diagnostics (the altitude, the
     mass, the pressure). Reading `altitude`/`latitude`/`longitude`/`r_e` computes only the
     geodetic position; any other `Conditions` field the environment (`conditions`); only
     the vehicle's fields (`loads`, `cg_b`, `inertia_b`, `phase`, `held`) the full
     `evaluate` (`phase` is known without it). What is never read is never traced, which
-    keeps compile time (every condition is traced in the step loop and in the root find) and
-    run time down.
+    keeps compile time (the conditions, traced once per solve, run at its start, in the step
+    loop and in the root find) and run time down.
     """
 
     _GEODETIC = ("r_e", "latitude", "longitude", "altitude")

@@ -475,3 +475,31 @@ def test_flat_state_rejects_integer_leaves():
 
     with pytest.raises(ValueError, match=r"y0\['count'\]: state leaves must be floating point"):
         _Flat.of({"count": jnp.zeros(2, dtype=int)})
+
+
+def test_event_conditions_are_traced_once_per_flight():
+    """diffrax calls each event condition at a solve's start, at every step's end and in the root
+    find; all of these share one trace (`launchjax._solve.diffrax_event`), which keeps the
+    tracing of a flight with events short. A user event that counts its traces, with a
+    crossing whose time is known: the climb rate falls through V_UP / 2 at V_UP / (2 g) (the
+    flat Earth's up is the inertial x axis)."""
+    env = Environment.flat(G)
+    veh = RigidBody(2.0, [0.1, 0.1, 0.1])
+    y0 = initial_state(
+        env, latitude=0.0, longitude=0.0, altitude=0.0, mass=2.0, velocity_ned=(V_NORTH, 0.0, -V_UP)
+    )
+    traces = []
+
+    def climb_rate_above_half(t, y, diag):
+        traces.append(t)
+        return y.v_i[0] - 0.5 * V_UP
+
+    half = ConditionEvent(climb_rate_above_half, name="half_climb_rate", direction=False)
+    events = (half, Apogee(), GroundImpact())
+    traj = jax.jit(
+        lambda y0: simulate(veh, env, y0, t1=BALLISTIC_TS[-1], ts=BALLISTIC_TS, events=events)
+    )(y0)
+    assert len(traces) == 1
+    record = traj.events["half_climb_rate"]
+    assert bool(record.occurred)
+    assert abs(float(record.t) - V_UP / (2.0 * G)) < 1e-9
