@@ -235,8 +235,8 @@ V_NORTH, V_UP = 60.0, 50.0  # [m/s]
 BALLISTIC_TS = np.linspace(0.0, 12.0, 121)  # impact at 2 v_up / g = 10.197 s
 
 
-@pytest.fixture(scope="module")
-def ballistic():
+def _ballistic_case():
+    """(vehicle, environment, initial state) of the drag-free ballistic flight."""
     env = Environment.flat(G)
     veh = RigidBody(2.0, [0.1, 0.1, 0.1])
     y0 = initial_state(
@@ -247,6 +247,12 @@ def ballistic():
         mass=2.0,
         velocity_ned=(V_NORTH, 0.0, -V_UP),
     )
+    return veh, env, y0
+
+
+@pytest.fixture(scope="module")
+def ballistic():
+    veh, env, y0 = _ballistic_case()
     run = jax.jit(
         lambda y0: simulate(
             veh, env, y0, t1=BALLISTIC_TS[-1], ts=BALLISTIC_TS, events=(Apogee(), GroundImpact())
@@ -483,11 +489,7 @@ def test_event_conditions_are_traced_once_per_flight():
     tracing of a flight with events short. A user event that counts its traces, with a
     crossing whose time is known: the climb rate falls through V_UP / 2 at V_UP / (2 g) (the
     flat Earth's up is the inertial x axis)."""
-    env = Environment.flat(G)
-    veh = RigidBody(2.0, [0.1, 0.1, 0.1])
-    y0 = initial_state(
-        env, latitude=0.0, longitude=0.0, altitude=0.0, mass=2.0, velocity_ned=(V_NORTH, 0.0, -V_UP)
-    )
+    veh, env, y0 = _ballistic_case()
     traces = []
 
     def climb_rate_above_half(t, y, diag):
