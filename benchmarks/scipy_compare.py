@@ -115,16 +115,19 @@ class SciPyFlight:
         def rhs(t, y, phase):
             return ravel_pytree(lj.vector_field(t, unravel(y), (vehicle, env, phase)))[0]
 
-        def conditions(t, y, phase, t_phase):
+        def conditions(t, y, phase, t_phase, constants):
             state = unravel(y)
             diag = lj.evaluate(t, state, vehicle, env, phase)[1]
-            c = [vehicle.phase_end(phase, t, state, diag, t_phase)] if self.phased else []
+            c = []
+            if self.phased:
+                c.append(vehicle.phase_end(phase, t, state, diag, t_phase, constants))
             c += [e.condition(t, state, diag) for e in self.terminal]
             return jnp.stack([jnp.asarray(x, dtype=float) for x in c])
 
         def initial_phase(t, y):
             state = unravel(y)
-            return vehicle.initial_phase(t, state, lj.evaluate(t, state, vehicle, env, 0)[1])
+            diag = lj.evaluate(t, state, vehicle, env, 0)[1]
+            return vehicle.initial_phase(t, state, diag), vehicle.flight_constants(t, state, diag)
 
         def transition(phase, t, y):
             phase, state = vehicle.transition(phase, t, unravel(y))
@@ -135,13 +138,15 @@ class SciPyFlight:
         self._rhs = jax.jit(rhs).lower(t, self.y0, p).compile()
         self._initial_phase = jax.jit(initial_phase).lower(t, self.y0).compile()
         if self.terminal or self.phased:
-            self._conditions = jax.jit(conditions).lower(t, self.y0, p, t).compile()
+            constants = jax.eval_shape(initial_phase, t, self.y0)[1]
+            self._conditions = jax.jit(conditions).lower(t, self.y0, p, t, constants).compile()
         if self.phased:
             self._transition = jax.jit(transition).lower(p, t, self.y0).compile()
         self.compile_s = time.perf_counter() - start
 
-    def _events(self, phase, t_phase):
-        cond = _Memo(lambda t, y: self._conditions(t, y, phase, t_phase))
+    def _events(self, phase, t_phase, constants):
+        t_phase = np.float64(t_phase)
+        cond = _Memo(lambda t, y: self._conditions(t, y, phase, t_phase, constants))
         events = []
         for k, direction in enumerate(self.directions):
 
@@ -156,7 +161,8 @@ class SciPyFlight:
         """One flight: final time and state, outputs on the grid, RHS evaluations, phase times."""
         s = self.scenario
         t, y = float(s.t0), self.y0 if y0 is None else np.asarray(y0, dtype=float)
-        phase = np.int64(self._initial_phase(np.float64(t), y))
+        phase, constants = self._initial_phase(np.float64(t), y)
+        phase = np.int64(phase)
         t_phase, entered = t, {self.names[p - 1]: t for p in range(1, int(phase) + 1)}
         nfev, pieces, status, outputs = 0, 0, "ok", []
         while t < s.t1:
@@ -171,7 +177,7 @@ class SciPyFlight:
                 t_eval=np.append(grid, b),
                 rtol=self.rtol,
                 atol=self.atol,
-                events=self._events(ph, np.float64(t_phase)) if self.directions else None,
+                events=self._events(ph, t_phase, constants) if self.directions else None,
             )
             nfev, pieces = nfev + sol.nfev, pieces + 1
             if sol.status == -1:

@@ -135,10 +135,10 @@ def diffrax_event(events, phased: bool, flat):
     solver's state is the flat vector of `flat`."""
 
     def values(t, y, args):
-        vehicle, env, phase, t_phase, fired = args
+        vehicle, env, phase, t_phase, fired, constants = args
         y = flat.unflatten(y)
         diag = DiagnosticsView(t, y, vehicle, env, phase)
-        out = [vehicle.phase_end(phase, t, y, diag, t_phase)] if phased else []
+        out = [vehicle.phase_end(phase, t, y, diag, t_phase, constants)] if phased else []
         out += [jnp.where(fired[k], 1.0, ev.condition(t, y, diag)) for k, ev in enumerate(events)]
         return jnp.stack([jnp.asarray(v, dtype=float) for v in out])
 

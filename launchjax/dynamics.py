@@ -141,14 +141,16 @@ class DiagnosticsView:
     vehicle's `initial_phase`) see.
 
     An event condition usually needs a small part of the diagnostics (the altitude, the
-    mass, the pressure). Reading `altitude`/`latitude`/`longitude`/`r_e` computes only the
-    geodetic position; any other `Conditions` field the environment (`conditions`); only
+    mass, the pressure). Reading `dcm_ei`/`omega_i`/`dcm_ib` computes only the Earth's
+    rotation and the attitude; `altitude`/`latitude`/`longitude`/`r_e` only the geodetic
+    position; any other `Conditions` field the environment (`conditions`); only
     the vehicle's fields (`loads`, `cg_b`, `inertia_b`, `phase`, `held`) the full
     `evaluate` (`phase` is known without it). What is never read is never traced, which
     keeps compile time (the conditions, traced once per solve, run at its start, in the step
     loop and in the root find) and run time down.
     """
 
+    _FRAMES = ("dcm_ei", "omega_i", "dcm_ib")
     _GEODETIC = ("r_e", "latitude", "longitude", "altitude")
 
     def __init__(self, t, y: FlightState, vehicle, env: Environment, phase):
@@ -160,7 +162,11 @@ class DiagnosticsView:
         t, y, vehicle, env, phase = self._args
         if name == "phase":
             return jnp.asarray(phase)
-        if name in self._GEODETIC:
+        if name in self._FRAMES:  # as `conditions` computes them
+            values = dict(
+                dcm_ei=env.dcm_ei(t), omega_i=env.omega_i(), dcm_ib=quat.dcm_from_quat(y.q_ib)
+            )
+        elif name in self._GEODETIC:
             r_e = env.dcm_ei(t) @ y.r_i
             lat, lon, h = env.shape.geodetic(r_e)
             values = dict(r_e=r_e, latitude=lat, longitude=lon, altitude=h)

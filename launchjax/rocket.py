@@ -310,7 +310,7 @@ class Rocket(AbstractVehicle):
         burnt = t >= self.motor.burnout_time
         return jnp.where(no_rail, jnp.where(burnt, 3, 2), on_rail)
 
-    def phase_end(self, phase, t, state, diag, t_phase):
+    def phase_end(self, phase, t, state, diag, t_phase, constants):
         rail = state.extra
         travel = rail.direction_e @ (diag.r_e - rail.origin_e)
         return jnp.where(

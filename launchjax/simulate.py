@@ -218,7 +218,7 @@ def simulate(
     def segment(carry, _):
         t_start, y, phase, t_phase, fired, done, ev_t, ev_y, ph_t, ph_y, status = carry
         t_begin = jnp.where(done, t1, t_start)
-        args = (vehicle, env, phase, t_phase, fired)
+        args = (vehicle, env, phase)
         # Each solve starts at a constant time. A start time that depends on the parameters
         # (an event's) enters through the state instead: y(t_s) = y + (t_s - t) f(t, y),
         # which changes no value (t_s = t) and carries the derivative exactly. Left in the
@@ -227,6 +227,7 @@ def simulate(
         # clear and burnout events of the Falcon 9 ascent).
         y = _at_constant_start(t_begin, y, args)
         t_begin = jax.lax.stop_gradient(t_begin)
+        args = (vehicle, env, phase, t_phase, fired, constants)
         saveat = diffrax.SaveAt(
             subs=[diffrax.SubSaveAt(ts=jnp.clip(ts, t_begin, t1)), diffrax.SubSaveAt(t1=True)]
         )
@@ -289,7 +290,11 @@ def simulate(
     # NaN reaches the solver, its adjoint, or a masked batch loss and its gradient.
     finite0 = _all_finite(y0)
     y0 = _select(finite0, y0, _stand_in(y0))
-    phase0 = vehicle.initial_phase(t0, y0, DiagnosticsView(t0, y0, vehicle, env, 0))
+    view0 = DiagnosticsView(t0, y0, vehicle, env, 0)
+    phase0 = vehicle.initial_phase(t0, y0, view0)
+    # What the phase-end condition needs that is fixed for the flight, computed once here
+    # instead of at every step and root-find iteration (`AbstractVehicle.flight_constants`).
+    constants = vehicle.flight_constants(t0, y0, view0) if n_phases > 1 else None
 
     def rows(n):
         return jax.tree.map(lambda a: jnp.broadcast_to(a, (n,) + jnp.shape(a)), y0)

@@ -86,8 +86,21 @@ class AbstractVehicle(eqx.Module):
         """Phase at the start of the flight (may depend on the state, e.g. T/W > 1)."""
         return jnp.asarray(0)
 
-    def phase_end(self, phase, t, state, diag, t_phase) -> Array:
-        """Falls through zero when `phase` ends (t_phase: its start time [s])."""
+    def flight_constants(self, t, state, diag) -> PyTree:
+        """What `phase_end` needs that is fixed for the whole flight, from its initial time t
+        and state (None by default).
+
+        `simulate` computes it once, before the first solve, and passes it to `phase_end`,
+        which the solver evaluates at every step and in each root find: a value that cannot
+        change (e.g. the pad's environment while the vehicle is held to the rotating Earth,
+        which it can be only from the start) is then computed once, and its code is not
+        repeated at each place the condition runs (`LaunchVehicle`).
+        """
+        return None
+
+    def phase_end(self, phase, t, state, diag, t_phase, constants) -> Array:
+        """Falls through zero when `phase` ends (t_phase: its start time [s]; constants: what
+        `flight_constants` gave at the start of the flight)."""
         return jnp.asarray(1.0)
 
     def transition(self, phase, t, state):

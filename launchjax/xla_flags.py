@@ -26,8 +26,10 @@ choices are wrong for them, and `import launchjax` changes all three:
   at LLVM's optimisation level 0 only (``--xla_backend_optimization_level=0``, which the test
   suite uses to compile faster, never the default): a `lax.cond` variant of
   `LaunchVehicle.phase_end` gave a reverse-mode gradient 1.1e-4 off (relative) with this flag,
-  right without it and at levels 1 and 2 (jaxlib 0.10.2, 2026-12-18; launchjax's own code has
-  no such `lax.cond`, and the suite checks one gradient at XLA's default level too).
+  right without it and at levels 1 and 2 (jaxlib 0.10.2, 2026-12-18). The lift-off condition
+  on `LaunchVehicle.flight_constants` later gave that gradient 1e-4 off at level 0 without
+  this flag too, so level 0 is the cause there; right at levels 1, 2 and the default (the
+  suite checks that gradient at XLA's default level).
 
 - **No YNNPACK kernels for small matrix products** (``--xla_cpu_experimental_ynn_fusion_type=``,
   an empty list). XLA's CPU compiler hands matrix products to the YNNPACK library as "custom

@@ -10,8 +10,9 @@ The suite is bound by XLA compilation (hundreds of distinct programs, each run a
 so it compiles with LLVM's backend optimisation off: measured on the Falcon 9 ascent, compile
 26.6 s -> 12.2 s and a warm flight 42 ms -> 63 ms. The benchmarks and users keep XLA's
 default. The results agreed to round-off where compared, but need not: a `lax.cond` variant
-of `LaunchVehicle.phase_end` gave a gradient 1.1e-4 off at this level only (2026-12-18), so
-one gradient check also runs under XLA's default (`test_xla_default_optimisation.py`).
+of `LaunchVehicle.phase_end`, and later its lift-off condition on `flight_constants`, gave the
+staging gradient 1e-4 off at this level only (2026-12-18), so that check runs under XLA's
+default instead (`test_xla_default_optimisation.py`).
 Subprocesses (the CLI tests, the notebook kernels, the benchmark smoke runs) inherit it
 through the environment. Set XLA_FLAGS yourself to test with other flags (e.g. XLA_FLAGS=
 for XLA's defaults).

@@ -23,6 +23,7 @@ the leaves differ), so `_run` compiles once for most tests.
 
 import copy
 import dataclasses
+import os
 import pathlib
 import tomllib
 
@@ -334,10 +335,12 @@ def test_engine_out_reduces_thrust_and_delays_burnout(vacuum_flight):
 LATITUDE = 28.5 * np.pi / 180
 
 
-def _pad_geometry(latitude):
+def _pad_geometry(latitude, altitude=0.0):
     """ECEF position [m], geodetic up and g_up = -g . up of point-mass gravity on the pad."""
     n = WGS84_A / np.sqrt(1 - WGS84_E2 * np.sin(latitude) ** 2)
-    r = np.array([n * np.cos(latitude), 0.0, n * (1 - WGS84_E2) * np.sin(latitude)])
+    r = np.array(
+        [(n + altitude) * np.cos(latitude), 0.0, (n * (1 - WGS84_E2) + altitude) * np.sin(latitude)]
+    )
     up = np.array([np.cos(latitude), 0.0, np.sin(latitude)])
     return r, up, WGS84_MU * (r @ up) / np.linalg.norm(r) ** 3
 
@@ -395,6 +398,36 @@ def test_pad_hold_lifts_off_when_thrust_reaches_weight():
     assert np.all(np.diff(np.asarray(diag.altitude)[flying]) > 0)
     # Just after lift-off the climb rate is ~ (T/m - g_up) dt, tiny: T/W passes through 1.
     assert climb[0] < 0.1
+
+
+def test_pad_hold_lifts_off_against_the_back_pressure_of_a_high_pad():
+    # A pad 2 km up in an atmosphere: each engine gives T_vac - p_pad A_e, and the pad lets go
+    # when that reaches m (g_up - omega^2 r_perp . up) there. The pad's environment is taken
+    # once, at the start of the flight (`LaunchVehicle.flight_constants`): the vehicle does not
+    # move relative to the Earth while it is held, and this checks that its lift-off time is
+    # the one of the environment at the pad.
+    altitude = 2000.0
+    env = _environment(omega=WGS84_OMEGA, mu=WGS84_MU, rho0=1.225)
+    r_pad, up, g_up = _pad_geometry(LATITUDE, altitude)
+    g_up = g_up - WGS84_OMEGA**2 * (r_pad[0] * up[0] + r_pad[1] * up[1])
+    p_pad = float(env.atmosphere(altitude).pressure)
+    back = p_pad * EXIT_AREA[0]
+    assert back > 1000.0  # a third of the thrust: a condition without it lifts off at t0
+    t_sl = 0.9 * M_FULL[0] * g_up / 3  # per engine, at the pad's pressure
+    vehicle = _vehicle(thrust=t_sl + back)
+    site = LaunchSite(latitude=LATITUDE, longitude=0.0, altitude=altitude, azimuth=np.pi / 2)
+    traj = _run(vehicle, env, site.initial_state(env, vehicle), TS)
+    assert traj.status_name() == "ok"
+    t_liftoff = (M_FULL[0] - 3 * t_sl / g_up) / (3 * MDOT[0])
+    liftoff = traj.events["liftoff"]
+    assert bool(liftoff.occurred)
+    np.testing.assert_allclose(liftoff.t, t_liftoff, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(liftoff.state.m, 3 * t_sl / g_up, rtol=1e-12)
+    r_e, v_e, _, diag = _pad_channels(traj)
+    held = np.asarray(traj.ts) < t_liftoff
+    np.testing.assert_array_equal(np.asarray(traj.phases)[held], 0)
+    np.testing.assert_allclose(r_e[held], np.broadcast_to(r_pad, r_e[held].shape), atol=1e-6)
+    np.testing.assert_allclose(np.asarray(diag.atmosphere.pressure)[held], p_pad, rtol=1e-12)
 
 
 # --- Falcon 9 FT of seed 000 ----------------------------------------------------------------------
@@ -461,7 +494,16 @@ def _outcome(traj):
     return r[1] + r[2] + 1e-2 * (jnp.linalg.norm(r) - R_EQUATOR)
 
 
+# XLA's CPU backend at LLVM optimisation level 0 (the suite's setting, `conftest.py`) computes
+# this gradient 1e-4 off (relative, the gimbal angle's) for some forms of the phase-end
+# condition, right at levels 1 to 3 (jaxlib 0.10.2, 2026-12-18; see
+# `test_xla_default_optimisation.py`, which runs this test under XLA's default). The flights
+# agree to round-off at every level.
+LLVM_O0 = "xla_backend_optimization_level=0" in os.environ.get("XLA_FLAGS", "")
+
+
 @pytest.mark.slow
+@pytest.mark.skipif(LLVM_O0, reason="runs under XLA's default: test_xla_default_optimisation.py")
 def test_grad_through_staging_matches_finite_differences():
     vehicle, env, y0 = _grad_setup()
     p0 = np.array([MDOT[0], 2e-5])
