@@ -227,7 +227,7 @@ def simulate(
         # clear and burnout events of the Falcon 9 ascent).
         y = _at_constant_start(t_begin, y, args)
         t_begin = jax.lax.stop_gradient(t_begin)
-        args = (vehicle, env, phase, t_phase, fired, constants)
+        args = (vehicle, env, phase, t_phase, fired, constants)  # constants: before the scan
         saveat = diffrax.SaveAt(
             subs=[diffrax.SubSaveAt(ts=jnp.clip(ts, t_begin, t1)), diffrax.SubSaveAt(t1=True)]
         )
