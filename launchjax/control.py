@@ -112,8 +112,7 @@ class AttitudeController(AbstractGimbalCommand):
 
     def attitude_error(self, t, state, cond) -> Float[Array, "3"]:
         """Rotation vector [rad], body axes, from the commanded to the actual attitude."""
-        q_cmd = quat.quat_from_dcm(self.guidance.dcm(t, state, cond))
-        return quat.quat_error(q_cmd, state.q_ib)
+        return quat.dcm_error(self.guidance.dcm(t, state, cond), cond.dcm_ib)
 
     def moment(self, t, state, cond, inertia_b) -> Float[Array, "3"]:
         """Commanded moment about the CG [N m], body axes."""

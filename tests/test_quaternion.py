@@ -312,6 +312,33 @@ def test_quat_error():
     np.testing.assert_allclose(big, [0, 0, 2 * np.sin(1.5)], atol=1e-15)
 
 
+def test_dcm_error_is_quat_error_of_the_matrices():
+    q_cmd = jnp.asarray(_random_quats(200, seed=30))
+    c_cmd = Q.dcm_from_quat(q_cmd)
+    np.testing.assert_allclose(Q.dcm_error(c_cmd, c_cmd), 0.0, atol=1e-15)
+    # Small errors (a control law's): the closed form 2 sin(angle / 2) axis, as quat_error.
+    delta = np.random.default_rng(31).normal(size=(200, 3)) * 1e-3
+    q = Q.qmul(q_cmd, Q.quat_from_rotation_vector(delta))
+    err = Q.dcm_error(c_cmd, Q.dcm_from_quat(q))
+    angle = np.linalg.norm(delta, axis=-1, keepdims=True)
+    np.testing.assert_allclose(err, 2 * np.sin(angle / 2) * delta / angle, atol=1e-15)
+    np.testing.assert_allclose(err, Q.quat_error(q_cmd, q), atol=1e-15)
+    # Any rotation short of 180 degrees: as quat_error of Shepperd's quaternions.
+    q = jnp.asarray(_random_quats(200, seed=32))
+    np.testing.assert_allclose(
+        Q.dcm_error(c_cmd, Q.dcm_from_quat(q)), Q.quat_error(q_cmd, q), atol=1e-9
+    )
+    big = Q.dcm_error(
+        jnp.eye(3), Q.dcm_from_quat(Q.quat_from_axis_angle(jnp.array([0, 0, 1.0]), 3.0))
+    )
+    np.testing.assert_allclose(big, [0, 0, 2 * np.sin(1.5)], atol=1e-14)
+    # At 180 degrees the axis is undefined: finite, with finite gradients.
+    flip = Q.dcm_from_quat(jnp.array([0.0, 1.0, 0.0, 0.0]))
+    assert np.all(np.isfinite(Q.dcm_error(jnp.eye(3), flip)))
+    grad = jax.grad(lambda c: jnp.sum(Q.dcm_error(jnp.eye(3), c)))(flip)
+    assert np.all(np.isfinite(grad))
+
+
 # --- Vectorisation, transformations, input checks -----------------------------------------
 
 
