@@ -1,7 +1,8 @@
 """Attitude control through thrust-vector control: a PD law on the quaternion error.
 
 With q the vehicle's attitude and q_c the guidance's, the error rotation vector e (body axes)
-is that of q_c* (x) q (shortest path), and the rate error is w_b - w_ref, w_ref = C_bi omega_E
+is that of q_c* (x) q (shortest path; `quat_error`, computed from the two attitude matrices by
+`quaternion.dcm_error`), and the rate error is w_b - w_ref, w_ref = C_bi omega_E
 (the rate of a frame fixed to the rotating Earth, so that the vehicle on the pad has none).
 The commanded moment is inertia-scaled, so the gains read as a natural frequency and damping:
 
