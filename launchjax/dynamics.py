@@ -69,16 +69,19 @@ class Diagnostics(Conditions):
     held: Bool[Array, ""]  # held to the rotating Earth (on the pad)
 
 
+def _frames(t, y: FlightState, env: Environment):
+    """(C_ei, omega_i, C_ib) at (t, y): the Earth's rotation and the vehicle's attitude."""
+    return env.dcm_ei(t), env.omega_i(), quat.dcm_from_quat(y.q_ib)
+
+
 def conditions(t, y: FlightState, env: Environment) -> Conditions:
     """The environment at the vehicle: geodetic position, atmosphere, wind, air data, gravity."""
-    c_ei = env.dcm_ei(t)
-    omega_i = env.omega_i()
+    c_ei, omega_i, c_ib = _frames(t, y, env)
     r_e = c_ei @ y.r_i
     v_rel_i = y.v_i - jnp.cross(omega_i, y.r_i)
     lat, lon, h, c_ne = env.shape.geodetic_ned(r_e)
     atm = env.atmosphere(h)
     wind_n = env.wind.velocity_ned(h, t)
-    c_ib = quat.dcm_from_quat(y.q_ib)
     v_air_b = c_ib.T @ (v_rel_i - c_ei.T @ (c_ne.T @ wind_n))
     w_air_b = y.w_b - c_ib.T @ omega_i
     return Conditions(
@@ -162,10 +165,8 @@ class DiagnosticsView:
         t, y, vehicle, env, phase = self._args
         if name == "phase":
             return jnp.asarray(phase)
-        if name in self._FRAMES:  # as `conditions` computes them
-            values = dict(
-                dcm_ei=env.dcm_ei(t), omega_i=env.omega_i(), dcm_ib=quat.dcm_from_quat(y.q_ib)
-            )
+        if name in self._FRAMES:
+            values = dict(zip(self._FRAMES, _frames(t, y, env)))
         elif name in self._GEODETIC:
             r_e = env.dcm_ei(t) @ y.r_i
             lat, lon, h = env.shape.geodetic(r_e)

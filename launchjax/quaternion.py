@@ -411,10 +411,9 @@ def dcm_error(c_cmd: Mat33Like, c: Mat33Like) -> Vec3:
     `quat_from_dcm`'s five of each, its branch choice and a quaternion product (a control
     law's commanded attitude is a matrix: the Falcon 9 vector field took 0.64 against 0.72 us
     per evaluation through `quat_from_dcm` and `quat_error`, 2-core VM, 2026-12-18). The
-    two agree to 5e-16 for small errors and to
-    1e-10 for random rotations. Within ~1e-6 rad of 180 degrees, where the error's axis is
-    undefined, it falls to 0 (`quat_error` returns a length-2 vector of either sign there);
-    finite, with finite gradients, everywhere.
+    two agree to 5e-16 for small errors and to 1e-10 for random rotations. Within ~1e-6 rad
+    of 180 degrees, where the error's axis is undefined, it falls to 0 (`quat_error` returns
+    a length-2 vector of either sign there); finite, with finite gradients, everywhere.
     """
     check_shape("c_cmd", c_cmd, (3, 3))
     check_shape("c", c, (3, 3))

@@ -218,7 +218,7 @@ def simulate(
     def segment(carry, _):
         t_start, y, phase, t_phase, fired, done, ev_t, ev_y, ph_t, ph_y, status = carry
         t_begin = jnp.where(done, t1, t_start)
-        args = (vehicle, env, phase)
+        args = (vehicle, env, phase, t_phase, fired, constants)  # constants: before the scan
         # Each solve starts at a constant time. A start time that depends on the parameters
         # (an event's) enters through the state instead: y(t_s) = y + (t_s - t) f(t, y),
         # which changes no value (t_s = t) and carries the derivative exactly. Left in the
@@ -227,7 +227,6 @@ def simulate(
         # clear and burnout events of the Falcon 9 ascent).
         y = _at_constant_start(t_begin, y, args)
         t_begin = jax.lax.stop_gradient(t_begin)
-        args = (vehicle, env, phase, t_phase, fired, constants)  # constants: before the scan
         saveat = diffrax.SaveAt(
             subs=[diffrax.SubSaveAt(ts=jnp.clip(ts, t_begin, t1)), diffrax.SubSaveAt(t1=True)]
         )
