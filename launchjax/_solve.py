@@ -71,8 +71,9 @@ class EventRootFinder(optx.AbstractRootFinder):
     Superlinear (order ~1.44); the bracket shrinks from both ends. It stops when g = 0 or the
     bracket is narrower than atol + rtol |t| [s] (the root is then within that of the last
     point, which it returns), or at once with the step's end when the ends show no sign change
-    (round-off at a condition that is ~0 there). The event time's derivative is
-    `optx.root_find`'s implicit-function one, which does not depend on the method.
+    (round-off at a condition that is ~0 there). The root find is not differentiated: the
+    conditions stop the gradient (`diffrax_event`), and `simulate` gives the event time its
+    implicit-function derivative, which does not depend on the method.
     """
 
     rtol: float
@@ -130,13 +131,13 @@ class EventRootFinder(optx.AbstractRootFinder):
         return y, aux, {}
 
 
-def diffrax_event(events, phased: bool, flat):
-    """One diffrax Event: [phase end (if phased)] + the user events, fired ones masked; the
-    solver's state is the flat vector of `flat`."""
+def event_conditions(events, phased: bool):
+    """The conditions of a solve, stacked: [phase end (if phased)] + the user events, fired
+    ones masked (1). A function (t, state, args) of the unflattened `FlightState`, traced
+    once and shared by every caller (below)."""
 
     def values(t, y, args):
         vehicle, env, phase, t_phase, fired, constants = args
-        y = flat.unflatten(y)
         diag = DiagnosticsView(t, y, vehicle, env, phase)
         out = [vehicle.phase_end(phase, t, y, diag, t_phase, constants)] if phased else []
         out += [jnp.where(fired[k], 1.0, ev.condition(t, y, diag)) for k, ev in enumerate(events)]
@@ -149,11 +150,30 @@ def diffrax_event(events, phased: bool, flat):
     # operands; the optimised Falcon 9 program has 651 kernels either way). Measured (2-core
     # VM, 2026-12-18, three alternating pairs of fresh processes): tracing the Falcon 9 flight
     # 2.5-3.4 -> 1.9-2.4 s, the same flight to the bit; NESC case 06 (one condition) unchanged.
-    shared = eqx.filter_jit(values)
+    return eqx.filter_jit(values)
+
+
+def diffrax_event(events, phased: bool, flat, shared=None, stopped: bool = False):
+    """One diffrax Event on `event_conditions(events, phased)` (or `shared`, the same function
+    made once already); the solver's state is the flat vector of `flat`.
+
+    With `stopped` the conditions see their inputs through `stop_gradient`: the event time
+    that diffrax's root find returns has no derivative in reverse mode, and `simulate` gives
+    the end of a segment the event time's derivative itself (`simulate._at_event`). diffrax
+    differentiates its root find by the implicit function theorem through lineax, as a
+    least-squares problem on one value per event (an n x 1 Jacobian: a LAPACK QR), and XLA
+    never compiles a loop that holds a library call as one function (`launchjax.xla_flags`):
+    the reverse-mode gradient's loop over the flight's segments ran kernel by kernel, and the
+    QR took compile time besides. Only for reverse mode: in forward mode diffrax still solves
+    the (now zero) implicit-function system, and the zero Jacobian gives NaN.
+    """
+    shared = event_conditions(events, phased) if shared is None else shared
 
     def make(k):
         def cond(t, y, args, **kwargs):
-            return shared(t, y, args)[k]
+            if stopped:
+                t, y, args = _stopped((t, y, args))
+            return shared(t, flat.unflatten(y), args)[k]
 
         return cond
 
@@ -170,6 +190,11 @@ def diffrax_event(events, phased: bool, flat):
         root_finder=EventRootFinder(rtol=1e-12, atol=1e-8),
         direction=([False] if phased else []) + [e.direction for e in events],
     )
+
+
+def _stopped(tree):
+    """`tree` with a stopped gradient on each array leaf (other leaves as they are)."""
+    return jax.tree.map(lambda a: jax.lax.stop_gradient(a) if eqx.is_array(a) else a, tree)
 
 
 def status(result, finite):

@@ -211,7 +211,12 @@ def simulate(
     n_events = len(events)
     terminal = jnp.array([e.terminal for e in events], dtype=bool)
     n_segments = n_phases + sum(not e.terminal for e in events)
-    event = solve.diffrax_event(events, phased=n_phases > 1, flat=flat)
+    conditions = solve.event_conditions(events, phased=n_phases > 1)
+    # Reverse mode (the checkpointed adjoint) differentiates the event times itself.
+    own_event_derivative = isinstance(adjoint, diffrax.RecursiveCheckpointAdjoint)
+    event = solve.diffrax_event(
+        events, n_phases > 1, flat, shared=conditions, stopped=own_event_derivative
+    )
     solver_obj = SOLVERS[solver]()
     term = diffrax.ODETerm(traced_once(_FlatField(vector_field, flat)))
 
@@ -247,6 +252,9 @@ def simulate(
         )
         t_end = sol.ts[1][0]
         y_end = flat.unflatten(sol.ys[1][0])
+        if event and own_event_derivative:  # (diffrax's root find has none: `_at_event`)
+            triggered = jnp.stack([jnp.asarray(m) for m in sol.event_mask])
+            t_end, y_end = _at_event(t_end, y_end, args, triggered, conditions)
         masks = [jnp.asarray(m) & ~done for m in sol.event_mask] if event else []
         phase_ended = masks[0] if n_phases > 1 else jnp.asarray(False)
         mask = jnp.stack(masks[n_phases > 1 :]) if n_events else jnp.zeros((0,), dtype=bool)
@@ -449,6 +457,52 @@ def _at_constant_start(t_start, y, args):
         return at(t_start, y, dynamic), moved
 
     return at(t_start, y, dynamic)
+
+
+def _at_event(t, y, args, triggered, conditions):
+    """The end (t, y) of a segment, with the derivative of the event time that ended it.
+
+    For reverse mode: the conditions that diffrax's root find sees stop the gradient
+    (`_solve.diffrax_event`), so its t has no derivative and y that of the state at a fixed
+    time. Here the value is (t, y) and the derivative is the implicit function theorem's on
+    the triggered conditions' sum g (the function that the root finder zeroes): g(t + dt,
+    y + dy) = 0 to first order along the flight, so dt_event = dt - dg / (dg/dt), with
+    dg/dt = g_t + g_y f(t, y), and the state moves by f (dt_event - dt) with it. No event
+    triggered (t is t1): the input's derivative. As in `_at_constant_start`, nothing is
+    evaluated in the flight's own program.
+    """
+    dynamic, static = eqx.partition(args, eqx.is_array)
+
+    @jax.custom_jvp
+    def at(t, y, dynamic, triggered):
+        # An exact zero that depends on every inexact input (why: `_at_constant_start`).
+        leaves = [x for x in jax.tree.leaves((t, y, dynamic)) if eqx.is_inexact_array(x)]
+        total = sum(jnp.sum(x) for x in leaves)
+        zero = jnp.where(jnp.isnan(total), 0.0, 0.0)
+        return t + zero, jax.tree.map(lambda a: a + zero, y)
+
+    @at.defjvp
+    def at_jvp(primals, tangents):
+        t, y, dynamic, triggered = primals
+        dt, dy, ddynamic, _ = tangents
+        # Differentiated w.r.t. the inexact leaves only (the others: the phase, flags).
+        inexact, exact = eqx.partition(dynamic, eqx.is_inexact_array)
+        d_inexact, _ = eqx.partition(ddynamic, eqx.is_inexact_array)
+
+        def g(t, y, inexact):
+            values = conditions(t, y, eqx.combine(inexact, exact, static))
+            return jnp.sum(jnp.where(triggered, values, 0.0))
+
+        f = vector_field(t, y, eqx.combine(dynamic, static))
+        f = jax.tree.map(lambda fi: jnp.where(jnp.isfinite(fi), fi, 0.0), f)
+        _, dg = jax.jvp(g, (t, y, inexact), (dt, dy, d_inexact))
+        _, rate = jax.jvp(lambda t, y: g(t, y, inexact), (t, y), (jnp.ones_like(t), f))
+        hit = jnp.any(triggered) & (rate != 0) & jnp.isfinite(rate)
+        shift = jnp.where(hit, -dg / jnp.where(hit, rate, 1.0), 0.0)
+        moved = jax.tree.map(lambda d, fi: d + shift * fi, dy, f)
+        return at(t, y, dynamic, triggered), (dt + shift, moved)
+
+    return at(t, y, dynamic, triggered)
 
 
 def _all_finite(tree):

@@ -28,7 +28,7 @@ import launchjax  # noqa: F401  (turns on float64)
 from launchjax.aero import ConstantDrag
 from launchjax.atmosphere import ExponentialAtmosphere
 from launchjax.environment import Environment
-from launchjax.events import GroundImpact
+from launchjax.events import Apogee, GroundImpact
 from launchjax.initial import initial_state
 from launchjax.simulate import Tolerance, simulate
 from launchjax.trajectory import FlightStatus
@@ -124,6 +124,46 @@ def test_event_time_gradient_matches_closed_form_without_drag(impact):
     assert j[1, 1] == pytest.approx(2.0 * v_n / G, rel=1e-9)
     # Drag shortens both the flight and the range.
     assert j[0, 2] < 0.0 and j[1, 2] < 0.0
+
+
+def _apogee_and_impact(p, adjoint=None):
+    """(apogee time [s], apogee height [m], impact time [s]) for p = (v_north, v_up [m/s]),
+    drag-free: two events in one solve."""
+    y0 = _y0(jnp.stack([p[0], 0.0, -p[1]]))
+    traj = simulate(
+        _with_cd(0.0),
+        ENV,
+        y0,
+        t1=100.0,
+        ts=jnp.array([0.0, 100.0]),
+        events=(Apogee(), GroundImpact()),
+        tolerance=TIGHT,
+        adjoint=adjoint,
+    )
+    top, hit = traj.events["apogee"], traj.events["ground_impact"]
+    return jnp.stack([top.t, top.state.r_i[0] - y0.r_i[0], hit.t])  # flat Earth: up = +x_e
+
+
+def test_event_times_differentiate_in_both_modes_without_a_library_solve():
+    """Reverse mode differentiates the event times in `simulate` (`_at_event`), not through
+    diffrax's root find (a least-squares solve on one value per event: a LAPACK QR, which
+    keeps XLA from compiling the loops around it as one function); forward mode through
+    diffrax's. Both against the closed forms t_top = v_up / g, h = v_up^2 / (2 g),
+    t_impact = 2 v_up / g."""
+    import diffrax
+
+    v_n, v_up = 60.0, 50.0
+    p0 = jnp.array([v_n, v_up])
+    reverse = jax.jit(jax.jacrev(_apogee_and_impact))
+    assert "lapack" not in reverse.lower(p0).compile().as_text().lower()
+    forward = jax.jit(jax.jacfwd(lambda p: _apogee_and_impact(p, diffrax.ForwardMode())))
+    expected = np.array([[0.0, 1.0 / G], [0.0, v_up / G], [0.0, 2.0 / G]])
+    for jac in (reverse, forward):
+        j = np.asarray(jac(p0))
+        np.testing.assert_allclose(j[:, 1], expected[:, 1], rtol=1e-8)
+        assert np.max(np.abs(j[:, 0])) < 1e-8
+    values = np.asarray(jax.jit(_apogee_and_impact)(p0))
+    np.testing.assert_allclose(values, [v_up / G, v_up**2 / (2 * G), 2 * v_up / G], rtol=1e-9)
 
 
 # --- Batches --------------------------------------------------------------------------------
