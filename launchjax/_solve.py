@@ -71,9 +71,9 @@ class EventRootFinder(optx.AbstractRootFinder):
     Superlinear (order ~1.44); the bracket shrinks from both ends. It stops when g = 0 or the
     bracket is narrower than atol + rtol |t| [s] (the root is then within that of the last
     point, which it returns), or at once with the step's end when the ends show no sign change
-    (round-off at a condition that is ~0 there). The root find is not differentiated: the
-    conditions stop the gradient (`diffrax_event`), and `simulate` gives the event time its
-    implicit-function derivative, which does not depend on the method.
+    (round-off at a condition that is ~0 there). The event time's derivative is the implicit
+    function theorem's, which does not depend on the method: `simulate`'s in reverse mode
+    (the conditions stop the gradient there, `diffrax_event`), `optx.root_find`'s in forward.
     """
 
     rtol: float
