@@ -134,7 +134,8 @@ class EventRootFinder(optx.AbstractRootFinder):
 def event_conditions(events, phased: bool):
     """The conditions of a solve, stacked: [phase end (if phased)] + the user events, fired
     ones masked (1). A function (t, state, args) of the unflattened `FlightState`, traced
-    once and shared by every caller (below)."""
+    once and shared by every caller: diffrax's conditions (`diffrax_event`) and the event
+    times' derivative (`simulate._at_event`)."""
 
     def values(t, y, args):
         vehicle, env, phase, t_phase, fired, constants = args
@@ -153,9 +154,9 @@ def event_conditions(events, phased: bool):
     return eqx.filter_jit(values)
 
 
-def diffrax_event(events, phased: bool, flat, shared=None, stopped: bool = False):
-    """One diffrax Event on `event_conditions(events, phased)` (or `shared`, the same function
-    made once already); the solver's state is the flat vector of `flat`.
+def diffrax_event(events, phased: bool, flat, conditions, stopped: bool):
+    """One diffrax Event on `conditions`, `event_conditions(events, phased)`; the solver's
+    state is the flat vector of `flat`.
 
     With `stopped` the conditions see their inputs through `stop_gradient`: the event time
     that diffrax's root find returns has no derivative in reverse mode, and `simulate` gives
@@ -167,13 +168,12 @@ def diffrax_event(events, phased: bool, flat, shared=None, stopped: bool = False
     QR took compile time besides. Only for reverse mode: in forward mode diffrax still solves
     the (now zero) implicit-function system, and the zero Jacobian gives NaN.
     """
-    shared = event_conditions(events, phased) if shared is None else shared
 
     def make(k):
         def cond(t, y, args, **kwargs):
             if stopped:
                 t, y, args = _stopped((t, y, args))
-            return shared(t, flat.unflatten(y), args)[k]
+            return conditions(t, flat.unflatten(y), args)[k]
 
         return cond
 

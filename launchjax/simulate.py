@@ -214,9 +214,7 @@ def simulate(
     conditions = solve.event_conditions(events, phased=n_phases > 1)
     # Reverse mode (the checkpointed adjoint) differentiates the event times itself.
     own_event_derivative = isinstance(adjoint, diffrax.RecursiveCheckpointAdjoint)
-    event = solve.diffrax_event(
-        events, n_phases > 1, flat, shared=conditions, stopped=own_event_derivative
-    )
+    event = solve.diffrax_event(events, n_phases > 1, flat, conditions, own_event_derivative)
     solver_obj = SOLVERS[solver]()
     term = diffrax.ODETerm(traced_once(_FlatField(vector_field, flat)))
 
@@ -438,22 +436,15 @@ def _at_constant_start(t_start, y, args):
 
     @jax.custom_jvp
     def at(t_start, y, dynamic):
-        # The value must depend on every input its derivative depends on: under vmap, JAX
-        # batches a custom_jvp's value as its primal function does and its tangent as the rule
-        # does, and a batched tangent of an unbatched value fails in the transpose (a shape
-        # error in the backward pass of a vmapped, dispersed batch). An exact zero that depends
-        # on them all (NaN-safe: both branches are 0) makes them agree.
-        leaves = [x for x in jax.tree.leaves((t_start, y, dynamic)) if eqx.is_inexact_array(x)]
-        total = sum(jnp.sum(x) for x in leaves)
-        zero = jnp.where(jnp.isnan(total), 0.0, 0.0)
+        zero = _exact_zero((t_start, y, dynamic))
         return jax.tree.map(lambda a: a + zero, y)
 
     @at.defjvp
     def at_jvp(primals, tangents):
         t_start, y, dynamic = primals
         dt, dy, _ = tangents
-        f = vector_field(t_start, y, eqx.combine(dynamic, static))
-        moved = jax.tree.map(lambda d, fi: d - dt * jnp.where(jnp.isfinite(fi), fi, 0.0), dy, f)
+        f = _finite_field(t_start, y, eqx.combine(dynamic, static))
+        moved = jax.tree.map(lambda d, fi: d - dt * fi, dy, f)
         return at(t_start, y, dynamic), moved
 
     return at(t_start, y, dynamic)
@@ -475,10 +466,7 @@ def _at_event(t, y, args, triggered, conditions):
 
     @jax.custom_jvp
     def at(t, y, dynamic, triggered):
-        # An exact zero that depends on every inexact input (why: `_at_constant_start`).
-        leaves = [x for x in jax.tree.leaves((t, y, dynamic)) if eqx.is_inexact_array(x)]
-        total = sum(jnp.sum(x) for x in leaves)
-        zero = jnp.where(jnp.isnan(total), 0.0, 0.0)
+        zero = _exact_zero((t, y, dynamic))
         return t + zero, jax.tree.map(lambda a: a + zero, y)
 
     @at.defjvp
@@ -493,8 +481,7 @@ def _at_event(t, y, args, triggered, conditions):
             values = conditions(t, y, eqx.combine(inexact, exact, static))
             return jnp.sum(jnp.where(triggered, values, 0.0))
 
-        f = vector_field(t, y, eqx.combine(dynamic, static))
-        f = jax.tree.map(lambda fi: jnp.where(jnp.isfinite(fi), fi, 0.0), f)
+        f = _finite_field(t, y, eqx.combine(dynamic, static))
         _, dg = jax.jvp(g, (t, y, inexact), (dt, dy, d_inexact))
         _, rate = jax.jvp(lambda t, y: g(t, y, inexact), (t, y), (jnp.ones_like(t), f))
         hit = jnp.any(triggered) & (rate != 0) & jnp.isfinite(rate)
@@ -503,6 +490,26 @@ def _at_event(t, y, args, triggered, conditions):
         return at(t, y, dynamic, triggered), (dt + shift, moved)
 
     return at(t, y, dynamic, triggered)
+
+
+def _exact_zero(tree):
+    """0.0 that depends on every inexact leaf of `tree`, for a custom_jvp's value.
+
+    The value must depend on every input its derivative depends on: under vmap, JAX batches a
+    custom_jvp's value as its primal function does and its tangent as the rule does, and a
+    batched tangent of an unbatched value fails in the transpose (a shape error in the
+    backward pass of a vmapped, dispersed batch). Adding this zero (NaN-safe: both branches
+    are 0) makes them agree.
+    """
+    leaves = [x for x in jax.tree.leaves(tree) if eqx.is_inexact_array(x)]
+    total = sum(jnp.sum(x) for x in leaves)
+    return jnp.where(jnp.isnan(total), 0.0, 0.0)
+
+
+def _finite_field(t, y, args):
+    """The vector field at (t, y), non-finite components 0 (for a derivative's direction)."""
+    f = vector_field(t, y, args)
+    return jax.tree.map(lambda fi: jnp.where(jnp.isfinite(fi), fi, 0.0), f)
 
 
 def _all_finite(tree):

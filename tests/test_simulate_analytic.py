@@ -485,7 +485,7 @@ def test_flat_state_rejects_integer_leaves():
 
 def test_event_conditions_are_traced_once_per_flight():
     """diffrax calls each event condition at a solve's start, at every step's end and in the root
-    find; all of these share one trace (`launchjax._solve.diffrax_event`), which keeps the
+    find; all of these share one trace (`launchjax._solve.event_conditions`), which keeps the
     tracing of a flight with events short. A user event that counts its traces, with a
     crossing whose time is known: the climb rate falls through V_UP / 2 at V_UP / (2 g) (the
     flat Earth's up is the inertial x axis)."""

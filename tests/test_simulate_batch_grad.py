@@ -61,18 +61,25 @@ def _with_cd(cd):
 TIGHT = Tolerance().scaled(1e-3)
 
 
-def _impact(p):
-    """(impact time [s], downrange at impact [m]) for p = (v_north, v_up [m/s], C_D)."""
-    y0 = _y0(jnp.stack([p[0], 0.0, -p[1]]))
+def _fly(v_north, v_up, cd, events, adjoint=None):
+    """(initial state, trajectory) of a launch at (v_north, v_up) [m/s] with drag C_D = cd."""
+    y0 = _y0(jnp.stack([v_north, 0.0, -v_up]))
     traj = simulate(
-        _with_cd(p[2]),
+        _with_cd(cd),
         ENV,
         y0,
         t1=100.0,
         ts=jnp.array([0.0, 100.0]),
-        events=(GroundImpact(),),
+        events=events,
         tolerance=TIGHT,
+        adjoint=adjoint,
     )
+    return y0, traj
+
+
+def _impact(p):
+    """(impact time [s], downrange at impact [m]) for p = (v_north, v_up [m/s], C_D)."""
+    _, traj = _fly(p[0], p[1], p[2], (GroundImpact(),))
     hit = traj.events["ground_impact"]
     return jnp.stack([hit.t, hit.state.r_i[2]])  # flat Earth: north = +z_e
 
@@ -129,17 +136,7 @@ def test_event_time_gradient_matches_closed_form_without_drag(impact):
 def _apogee_and_impact(p, adjoint=None):
     """(apogee time [s], apogee height [m], impact time [s]) for p = (v_north, v_up [m/s]),
     drag-free: two events in one solve."""
-    y0 = _y0(jnp.stack([p[0], 0.0, -p[1]]))
-    traj = simulate(
-        _with_cd(0.0),
-        ENV,
-        y0,
-        t1=100.0,
-        ts=jnp.array([0.0, 100.0]),
-        events=(Apogee(), GroundImpact()),
-        tolerance=TIGHT,
-        adjoint=adjoint,
-    )
+    y0, traj = _fly(p[0], p[1], 0.0, (Apogee(), GroundImpact()), adjoint)
     top, hit = traj.events["apogee"], traj.events["ground_impact"]
     return jnp.stack([top.t, top.state.r_i[0] - y0.r_i[0], hit.t])  # flat Earth: up = +x_e
 
@@ -157,10 +154,10 @@ def test_event_times_differentiate_in_both_modes_without_a_library_solve():
     reverse = jax.jit(jax.jacrev(_apogee_and_impact))
     assert "lapack" not in reverse.lower(p0).compile().as_text().lower()
     forward = jax.jit(jax.jacfwd(lambda p: _apogee_and_impact(p, diffrax.ForwardMode())))
-    expected = np.array([[0.0, 1.0 / G], [0.0, v_up / G], [0.0, 2.0 / G]])
+    d_dv_up = [1.0 / G, v_up / G, 2.0 / G]  # (t_top, h, t_impact) w.r.t. v_up; 0 w.r.t. v_n
     for jac in (reverse, forward):
         j = np.asarray(jac(p0))
-        np.testing.assert_allclose(j[:, 1], expected[:, 1], rtol=1e-8)
+        np.testing.assert_allclose(j[:, 1], d_dv_up, rtol=1e-8)
         assert np.max(np.abs(j[:, 0])) < 1e-8
     values = np.asarray(jax.jit(_apogee_and_impact)(p0))
     np.testing.assert_allclose(values, [v_up / G, v_up**2 / (2 * G), 2 * v_up / G], rtol=1e-9)
