@@ -103,7 +103,7 @@ class Tolerance(eqx.Module):
         return optx.rms_norm(scaled)
 
 
-def _validate(y0, t0, t1, ts, solver, dt, max_steps, events):
+def _validate(y0, t0, t1, ts, solver, dt, max_steps, events, jump_ts):
     check_option("solver", solver, set(SOLVERS))
     if solver in ("euler", "heun") and dt is None:
         raise ValueError(f"solver={solver!r} has no error estimate: give a fixed step dt")
@@ -116,6 +116,8 @@ def _validate(y0, t0, t1, ts, solver, dt, max_steps, events):
         raise ValueError(f"t1 must be > t0, got t0={t0}, t1={t1}")
     if dt is not None and is_concrete(dt) and not float(dt) > 0:
         raise ValueError(f"dt must be > 0, got {dt}")
+    if dt is not None and jump_ts is not None:
+        raise ValueError("jump_ts needs adaptive stepping: give dt=None, or no jump_ts")
     if is_concrete((ts, t0, t1)) and ts is not None:
         ts_np = np.asarray(ts)
         if ts_np.ndim != 1 or ts_np.size == 0:
@@ -161,10 +163,13 @@ def simulate(
         events: events to detect; terminal ones end the flight (default: ground impact).
         solver: one of `SOLVERS`.
         tolerance: per-component absolute error tolerances (adaptive stepping).
-        dt: fixed step [s]; when given, no adaptive step control.
+        dt: fixed step [s]; when given, no adaptive step control, and steps are not shortened
+            to land on jump times (the vehicle's, e.g. throttle knots, or `jump_ts`): a
+            discontinuity inside a step is integrated across, at the step's accuracy.
         dt0: initial step for adaptive stepping (default: chosen by diffrax).
         max_steps: maximum steps per segment; reaching it gives status `max_steps`.
-        jump_ts: known discontinuity times of the vector field [s] (stepped to exactly).
+        jump_ts: known discontinuity times of the vector field [s] (stepped to exactly);
+            only with adaptive stepping (no `dt`).
         adjoint: diffrax adjoint for reverse-mode gradients (default (None):
             `diffrax.RecursiveCheckpointAdjoint()`); `diffrax.ForwardMode()` for forward-mode
             (jvp/jacfwd) use.
@@ -174,7 +179,7 @@ def simulate(
     """
     require_x64()
     events = tuple(events)
-    _validate(y0, t0, t1, ts, solver, dt, max_steps, events)
+    _validate(y0, t0, t1, ts, solver, dt, max_steps, events, jump_ts)
     # diffrax and the parts of the solve made of its classes are imported at the first call,
     # not with launchjax (why: `launchjax._solve`).
     import diffrax
@@ -202,7 +207,7 @@ def simulate(
     # burnout)/d(kick time) of -3.6e5 m/s against +6.0e3 by finite differences; the
     # dependence on such times is carried by the vector field itself.)
     jumps = jax.lax.stop_gradient(jnp.concatenate(jumps))
-    if jumps.shape[0]:
+    if jumps.shape[0] and dt is None:  # (diffrax clips adaptive steps only)
         # Times outside (t0, t1) (e.g. an engine-out at +inf) are moved past t1.
         jumps = jnp.where((jumps > t0) & (jumps < t1), jumps, t1 + 1.0)
         controller = solve.SortedJumps(controller, jump_ts=jumps)

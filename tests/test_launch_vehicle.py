@@ -248,6 +248,24 @@ def test_total_impulse_equals_isp_g0_propellant_under_throttle():
     np.testing.assert_allclose(_speed_gain(traj, None, "burnout_1"), dv1, rtol=1e-9)
 
 
+def test_fixed_step_flies_a_vehicle_with_jump_times():
+    # A fixed step does not land on the throttle knots (declared jump times): it flies across
+    # them, and the staging events, the burn times and the rocket equation come out as with
+    # adaptive steps (before, diffrax refused: its jump-time clipping is for adaptive steps).
+    vehicle = _vehicle(throttle=ThrottleSchedule((0.0, 10.0), (1.0, 0.6)))
+    env = _environment()
+    traj = lj.simulate(vehicle, env, _pad(env, vehicle), t1=T1, ts=TS, events=(), dt=0.25)
+    assert traj.status_name() == "ok"
+    assert int(traj.num_steps) == pytest.approx(T1 / 0.25, abs=len(vehicle.phase_event_names()))
+    events = [float(traj.events[e].t) for e in ("burnout_1", "separation_1", "burnout_2")]
+    np.testing.assert_allclose(events, [30.0, 32.0, 52.0], rtol=0, atol=1e-7)
+    dv = [ISP[k] * G0 * np.log(M_FULL[k] / M_BURNOUT[k]) for k in range(2)]
+    np.testing.assert_allclose(_speed_gain(traj, None, "burnout_1"), dv[0], rtol=1e-8)
+    np.testing.assert_allclose(_speed_gain(traj, "separation_1", "burnout_2"), dv[1], rtol=1e-8)
+    with pytest.raises(ValueError, match="jump_ts needs adaptive stepping"):
+        lj.simulate(vehicle, env, _pad(env, vehicle), t1=T1, dt=0.25, jump_ts=[5.0])
+
+
 def test_mass_cg_and_inertia_through_staging(vacuum_flight):
     vehicle, _, traj, diag = vacuum_flight
     ev = traj.events
