@@ -184,7 +184,15 @@ def montecarlo(records) -> list[str]:
         "",
         *table(chunks, [campaign, ("chunk", "chunk"), *common, ("ok", "ok")]),
         *table(
-            summaries, [campaign, ("n", "n"), ("chunk", "chunk"), ("workers", "workers"), *common]
+            summaries,
+            [
+                campaign,
+                ("n", "n"),
+                ("chunk", "chunk"),
+                ("workers", "workers"),
+                *common,
+                ("steady flights/s", "steady_trajectories_per_s"),
+            ],
         ),
     ]
 

@@ -14,17 +14,21 @@ memory must not grow with N (`--summary N`: after the chunk mode's measurements)
 processes, each of which compiles the program itself: the run is timed end to end
 (`run_s`: start, import, compile and flights of the workers), and `trajectories_per_s` is
 N / (`run_s` - `compile_s`), `compile_s` being the first worker's; peak RSS is the parent's.
+That rate still pays the workers' start (a few seconds); `steady_trajectories_per_s` is the
+rate once they fly, from two more runs of N and 2 N samples (`_steady_rate`).
 Each measurement runs in a fresh Python process, so that its peak RSS
 (`resource.getrusage(...).ru_maxrss`) is its own. Prints one JSON line per measurement and a
 human table. `--smoke` (for the tests: the smallest run that exercises
 the script) flies one chunk of 4 samples of the cheapest campaign, `SMOKE_CAMPAIGN` (NESC 06
-with two dispersions), unless `--campaign` is given.
+with two dispersions), unless `--campaign` is given, and a summary run of 8 samples in
+chunks of 4 by 2 workers.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import pathlib
 import resource
 import subprocess
@@ -39,6 +43,9 @@ DEFAULT_CAMPAIGN = "falcon9_ft"
 DEFAULT_CHUNKS = (1, 16, 64, 256, 1024)
 SMOKE_CAMPAIGN = str(ROOT / "benchmarks" / "data" / "nesc_06_drop.toml")
 SMOKE_CHUNKS = (4,)
+SMOKE_SUMMARY = (8, 4, 2)
+"""The smoke run's summary run: samples, chunk, worker processes (the workers' path)."""
+CACHE_ENV = "LAUNCHJAX_CACHE_DIR"  # launchjax.cache.ENV_VAR (importing launchjax here: no)
 
 
 def peak_rss_mib() -> float:
@@ -85,34 +92,78 @@ def measure_chunk(campaign: str, chunk: int, repeats: int) -> dict:
     }
 
 
-def summary_run(
-    mc, n: int, chunk: int, prefix: str = "launchjax-mc-bench-", workers: int = 1
-) -> dict:
-    """`mc.run(n, out=<temporary directory>, chunk=chunk, workers=workers)` end to end,
-    compiled beforehand (by the workers, with more than one, within the run): the record's
-    timing, status, output size and memory fields."""
-    if workers == 1:
-        mc.compiled(chunk)  # run() pads a short last chunk: one program for every chunk
-    rss_compiled = peak_rss_mib()
+def _timed_run(mc, n: int, chunk: int, prefix: str, workers: int) -> tuple[float, dict, float]:
+    """(wall time [s], status counts, size of the files [bytes]) of `mc.run(n, ...)` into a
+    temporary directory."""
     with tempfile.TemporaryDirectory(prefix=prefix) as out:
         start = time.perf_counter()
         result = mc.run(n, out=out, chunk=chunk, progress=False, workers=workers)
         run_s = time.perf_counter() - start
         counts = result.status_counts()
         disk = sum(p.stat().st_size for p in pathlib.Path(out).rglob("*") if p.is_file())
-    flying_s = run_s if workers == 1 else run_s - mc.compile_seconds[chunk]
+    return run_s, counts, disk
+
+
+def _steady_rate(mc, n: int, chunk: int, prefix: str, workers: int) -> dict:
+    """The flights/s of `workers` worker processes once they fly, apart from their start.
+
+    Two more runs, of n and 2 n samples, whose workers find the program in the persistent
+    compilation cache that the first run filled (XLA's part of their compile; they still
+    trace and lower it). Each run's flying time is its wall time less its first worker's
+    compile, and the n samples more cost the difference: their start (spawn, import, load,
+    compile) cancels. The rate is what a long run approaches; `trajectories_per_s` of a short
+    one is lower, as its workers start, and the last chunks leave a worker idle.
+    """
+    flying = []
+    for size in (n, 2 * n):
+        mc.compile_seconds.clear()
+        run_s, _, _ = _timed_run(mc, size, chunk, prefix, workers)
+        flying.append(run_s - mc.compile_seconds[chunk])
+    more = flying[1] - flying[0]  # <= 0 only when n is too small to measure (the smoke run)
+    return {"steady_run_s": flying, "steady_trajectories_per_s": n / more if more > 0 else None}
+
+
+def summary_run(
+    mc, n: int, chunk: int, prefix: str = "launchjax-mc-bench-", workers: int = 1
+) -> dict:
+    """`mc.run(n, out=<temporary directory>, chunk=chunk, workers=workers)` end to end,
+    compiled beforehand (by the workers, with more than one, within the run): the record's
+    timing, status, output size and memory fields. With workers, also their steady rate
+    (`_steady_rate`)."""
+    if workers == 1:
+        mc.compiled(chunk)  # run() pads a short last chunk: one program for every chunk
+    rss_compiled = peak_rss_mib()
+    with tempfile.TemporaryDirectory(prefix="launchjax-mc-bench-cache-") as cache:
+        # The workers are spawned with this environment: each imports launchjax, which
+        # switches the persistent compilation cache on there (the runs after the first load
+        # XLA's executable from it; this process compiled before and is not affected).
+        before = os.environ.get(CACHE_ENV)
+        os.environ[CACHE_ENV] = cache
+        try:
+            run_s, counts, disk = _timed_run(mc, n, chunk, prefix, workers)
+            compile_s = mc.compile_seconds[chunk]
+            steady = _steady_rate(mc, n, chunk, prefix, workers) if workers > 1 else {}
+        finally:
+            if before is None:
+                del os.environ[CACHE_ENV]
+            else:
+                os.environ[CACHE_ENV] = before
+    flying_s = run_s if workers == 1 else run_s - compile_s
+    rate = n / flying_s
     return {
         "n": n,
         "chunk": chunk,
         "workers": workers,
-        "compile_s": mc.compile_seconds[chunk],
+        "compile_s": compile_s,
         "run_s": run_s,
         "median_s": run_s,
         "min_s": run_s,
         "max_s": run_s,
         "repeats": 1,
-        "trajectories_per_s": n / flying_s,
+        "trajectories_per_s": rate,
         "ms_per_trajectory": 1e3 * flying_s / n,
+        "steady_trajectories_per_s": rate,
+        **steady,
         "status": counts,
         "output_mib": disk / 2**20,
         "rss_compiled_mib": rss_compiled,
@@ -168,7 +219,9 @@ def main(argv=None) -> None:
     parser.add_argument("--chunk", type=int, default=256, help="chunk of a summary run")
     parser.add_argument("--workers", type=int, default=1, help="worker processes of a summary run")
     parser.add_argument(
-        "--smoke", action="store_true", help="one chunk of 4 of NESC 06 (SMOKE_CAMPAIGN), once"
+        "--smoke",
+        action="store_true",
+        help="one chunk of 4 of NESC 06 (SMOKE_CAMPAIGN), once, and 8 samples in 2 workers",
     )
     parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -186,9 +239,8 @@ def main(argv=None) -> None:
         emit(measure_chunk(**spec) if kind == "chunk" else measure_summary(**spec))
         return
 
-    def summary(n):
-        spec = dict(campaign=args.campaign, n=n, chunk=args.chunk, workers=args.workers)
-        return dict(kind="summary", **spec)
+    def summary(n, chunk=args.chunk, workers=args.workers):
+        return dict(kind="summary", campaign=args.campaign, n=n, chunk=chunk, workers=workers)
 
     if args.summary_only is not None:
         specs = [summary(args.summary_only)]
@@ -199,6 +251,8 @@ def main(argv=None) -> None:
         ]
         if args.summary is not None:
             specs.append(summary(args.summary))
+        elif args.smoke:
+            specs.append(summary(*SMOKE_SUMMARY))
     rows = [_in_child(s) for s in specs]
     print()
     print(_table(rows))

@@ -172,6 +172,17 @@ def readme_table(records, m: dict, docs_link: str) -> list[str]:
                 + (f" (peak RSS {fmt(best[2])} MiB)" if best[2] is not None else ""),
             )
         )
+    for r in by_what(records, "montecarlo_summary"):
+        if r.get("workers", 1) > 1 and r.get("steady_trajectories_per_s") is not None:
+            campaign = pathlib.Path(str(r.get("campaign"))).stem
+            rows.append(
+                (
+                    f"Monte Carlo run, {campaign}, {r['workers']} worker processes",
+                    f"{fmt(r['steady_trajectories_per_s'])} flights/s once they fly; "
+                    f"{r['n']} samples end to end in {fmt(r.get('run_s'))} s, "
+                    f"{fmt(r.get('compile_s'))} s of it compiling",
+                )
+            )
     for r in by_what(records, "scipy_compare_ratio"):
         parts = [
             f"{fmt(v.get('best_batched'))} x {method}"

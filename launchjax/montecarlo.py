@@ -678,8 +678,12 @@ class MonteCarlo:
                 depend on it (sample i is keyed by i). The campaign must pickle, and a script
                 that calls this must do so under ``if __name__ == "__main__":`` (the workers
                 are spawned, and import the script's main module again). Measured on this
-                project's 2-vCPU VM: 2 workers add only 1.1-1.4 x over one process (each
-                worker's chunk is slower while the other runs).
+                project's 2-vCPU VM (2026-12-24, the built-in falcon9_ft campaign, chunks of
+                256): one process flies ~340 flights/s; 2 workers ~700 flights/s once they
+                fly, each as fast as one process alone, after a start of ~25 s (spawn,
+                import, and both compiling at once; a few seconds when the persistent
+                compilation cache holds the program). Short runs see less: 2048 samples took
+                29 s end to end.
         """
         if not isinstance(n, int | np.integer) or n < 1:
             raise ValueError(f"n must be a positive integer, got {n!r}")
