@@ -21,7 +21,9 @@ nominal flight, or robust ones over a batch of dispersed flights (`aggregate` = 
 learning rate), records loss, gradient norm, parameters and seconds per step, and stops with
 an error naming the step and the parameter when the loss or a gradient is not finite.
 Gradients are reverse mode through diffrax's checkpointed adjoint by default, or forward
-mode (`adjoint="forward"`: cheaper for a few parameters).
+mode (`adjoint="forward"`: its cost grows with the number of parameters, reverse mode's
+does not; on the built-in Falcon 9 problem they cost the same at 4, and forward mode
+compiles faster).
 """
 
 from __future__ import annotations
