@@ -133,21 +133,25 @@ def summary_run(
     if workers == 1:
         mc.compiled(chunk)  # run() pads a short last chunk: one program for every chunk
     rss_compiled = peak_rss_mib()
-    with tempfile.TemporaryDirectory(prefix="launchjax-mc-bench-cache-") as cache:
-        # The workers are spawned with this environment: each imports launchjax, which
-        # switches the persistent compilation cache on there (the runs after the first load
-        # XLA's executable from it; this process compiled before and is not affected).
-        before = os.environ.get(CACHE_ENV)
-        os.environ[CACHE_ENV] = cache
-        try:
-            run_s, counts, disk = _timed_run(mc, n, chunk, prefix, workers)
-            compile_s = mc.compile_seconds[chunk]
-            steady = _steady_rate(mc, n, chunk, prefix, workers) if workers > 1 else {}
-        finally:
-            if before is None:
-                del os.environ[CACHE_ENV]
-            else:
-                os.environ[CACHE_ENV] = before
+    if workers == 1:
+        run_s, counts, disk = _timed_run(mc, n, chunk, prefix, workers)
+        compile_s, steady = mc.compile_seconds[chunk], {}
+    else:
+        with tempfile.TemporaryDirectory(prefix="launchjax-mc-bench-cache-") as cache:
+            # The workers are spawned with this environment: each imports launchjax, which
+            # switches the persistent compilation cache on there, so the runs after the
+            # first load XLA's executable from it (`_steady_rate`).
+            before = os.environ.get(CACHE_ENV)
+            os.environ[CACHE_ENV] = cache
+            try:
+                run_s, counts, disk = _timed_run(mc, n, chunk, prefix, workers)
+                compile_s = mc.compile_seconds[chunk]
+                steady = _steady_rate(mc, n, chunk, prefix, workers)
+            finally:
+                if before is None:
+                    del os.environ[CACHE_ENV]
+                else:
+                    os.environ[CACHE_ENV] = before
     flying_s = run_s if workers == 1 else run_s - compile_s
     rate = n / flying_s
     return {

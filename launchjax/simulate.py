@@ -195,22 +195,22 @@ def simulate(
     flat = _Flat.of(y0)
     if dt is None:
         controller = diffrax.PIDController(rtol=0.0, atol=1.0, norm=_FlatNorm(tolerance, flat))
-    else:
+        jumps = [jnp.ravel(vehicle.jump_times())]
+        if jump_ts is not None:
+            jumps.append(jnp.ravel(jnp.asarray(jump_ts, dtype=float)))
+        # Jump times only place step boundaries, on which the exact solution does not depend:
+        # their gradient is stopped. (Through diffrax's step-size chain a gradient on a jump
+        # time would move every later step and give wrong derivatives, e.g. d(altitude at
+        # burnout)/d(kick time) of -3.6e5 m/s against +6.0e3 by finite differences; the
+        # dependence on such times is carried by the vector field itself.)
+        jumps = jax.lax.stop_gradient(jnp.concatenate(jumps))
+        if jumps.shape[0]:
+            # Times outside (t0, t1) (e.g. an engine-out at +inf) are moved past t1.
+            jumps = jnp.where((jumps > t0) & (jumps < t1), jumps, t1 + 1.0)
+            controller = solve.SortedJumps(controller, jump_ts=jumps)
+    else:  # a fixed step flies across the jump times (diffrax clips adaptive steps only)
         controller = diffrax.ConstantStepSize()
         dt0 = dt
-    jumps = [jnp.ravel(vehicle.jump_times())]
-    if jump_ts is not None:
-        jumps.append(jnp.ravel(jnp.asarray(jump_ts, dtype=float)))
-    # Jump times only place step boundaries, on which the exact solution does not depend:
-    # their gradient is stopped. (Through diffrax's step-size chain a gradient on a jump
-    # time would move every later step and give wrong derivatives, e.g. d(altitude at
-    # burnout)/d(kick time) of -3.6e5 m/s against +6.0e3 by finite differences; the
-    # dependence on such times is carried by the vector field itself.)
-    jumps = jax.lax.stop_gradient(jnp.concatenate(jumps))
-    if jumps.shape[0] and dt is None:  # (diffrax clips adaptive steps only)
-        # Times outside (t0, t1) (e.g. an engine-out at +inf) are moved past t1.
-        jumps = jnp.where((jumps > t0) & (jumps < t1), jumps, t1 + 1.0)
-        controller = solve.SortedJumps(controller, jump_ts=jumps)
 
     n_phases = vehicle.n_phases
     n_events = len(events)
