@@ -679,7 +679,7 @@ class MonteCarlo:
                 that calls this must do so under ``if __name__ == "__main__":`` (the workers
                 are spawned, and import the script's main module again). Measured on this
                 project's 2-vCPU VM (2026-12-24, the built-in falcon9_ft campaign, chunks of
-                256): one process flies 340-370 flights/s; 2 workers 620-700 flights/s once
+                256): one process flies 340-370 flights/s; 2 workers 590-700 flights/s once
                 they fly, each nearly as fast as one process alone, after a start of ~25 s (spawn,
                 import, and both compiling at once; a few seconds when the persistent
                 compilation cache holds the program). Short runs see less: 2048 samples took

@@ -135,7 +135,7 @@ def _limits(t: Table, default_impact: bool | None) -> Limits:
     return Limits(
         max_alpha=None if alpha is None else alpha * DEG,
         alpha_qbar_floor=t.get("alpha_qbar_floor_pa", 5000.0, lo=0),
-        max_qbar_alpha=None if qa is None else qa * 1e3 / DEG,
+        max_qbar_alpha=None if qa is None else qa * 1e3 * DEG,  # kPa deg -> Pa rad
         ground_impact_fails=impact,
     )
 

@@ -16,6 +16,7 @@ import pytest
 
 from launchjax import cli
 from launchjax.dispersions import Occurrence, TruncatedNormal
+from launchjax.montecarlo import SampleStatus
 from launchjax.montecarlo_config import builtin_campaigns, load_campaign
 from launchjax.scenario import ScenarioError
 from launchjax.wind import DirectionalWindProfile
@@ -57,8 +58,11 @@ def test_builtin_campaign_parses_with_its_dispersions():
     assert isinstance(mc.model.env.wind, DirectionalWindProfile)
     assert float(mc.model.env.wind.scale) == 0.0
     assert mc.limits.max_alpha == pytest.approx(15 * DEG)
-    assert mc.limits.max_qbar_alpha == pytest.approx(400e3 / DEG)
-    assert mc.max_steps == 800 and mc.history_samples == 100 and mc.batching == "map"
+    # 400 kPa deg is 6981 Pa rad: the summaries' unit (max_qbar_alpha_pa_rad), shown in
+    # kPa deg by the report (before, the limit was 400e3 / DEG, 3283 x too large: never hit).
+    assert mc.limits.max_qbar_alpha == pytest.approx(400e3 * np.pi / 180)
+    assert mc.limits.max_qbar_alpha * 1e-3 * 180 / np.pi == pytest.approx(400.0)
+    assert mc.max_steps == 8000 and mc.history_samples == 100 and mc.batching == "map"
     assert mc.ts[1] - mc.ts[0] == 1.0 and mc.t1 == 200.0
 
 
@@ -170,3 +174,26 @@ def test_cli_flies_a_campaign_and_resumes(tmp_path, capsys):
     assert "nothing left to compute" in capsys.readouterr().out
     # The same directory without --resume is refused.
     assert cli.main(argv + ["--no-plots"]) == 2
+
+
+@pytest.mark.slow  # compiles two batched NESC 06 flights (~10 s)
+def test_the_qbar_alpha_limit_in_kpa_deg_flags_the_samples_above_it(tmp_path):
+    # The file's limit is in kPa deg, the summaries' q-bar alpha in Pa rad: samples whose
+    # peak (shown in kPa deg by the report) lies above the limit fail, the others pass.
+    dispersions = (
+        '[[dispersion]]\nname = "v_east"\npath = "y0.v_i[1]"\ndistribution = "uniform"\n'
+        "lo = -60.0\nhi = 60.0\n"
+    )
+    free = load_campaign(_campaign(tmp_path, dispersions)).run_indices(np.arange(6))
+    peaks = np.degrees(free["max_qbar_alpha_pa_rad"]) / 1e3  # kPa deg
+    assert (free["status"] == 0).all()
+    low, high = np.sort(peaks)[2:4]  # (the falling sphere: ~2300 kPa deg, ~1 % apart)
+    assert high - low > 1e-3 * high
+    limit = float(0.5 * (low + high))  # three samples above it, three below
+    path = tmp_path / "limited.toml"
+    path.write_text(
+        f'scenario = "nesc_06"\n[montecarlo]\nmax_qbar_alpha_kpa_deg = {limit!r}\n' + dispersions
+    )
+    limited = load_campaign(str(path)).run_indices(np.arange(6))
+    expected = np.where(peaks > limit, SampleStatus.excessive_qbar_alpha, SampleStatus.ok)
+    np.testing.assert_array_equal(limited["status"], expected)
