@@ -35,6 +35,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from unittest import mock
 
 import numpy as np
 
@@ -92,7 +93,7 @@ def measure_chunk(campaign: str, chunk: int, repeats: int) -> dict:
     }
 
 
-def _timed_run(mc, n: int, chunk: int, prefix: str, workers: int) -> tuple[float, dict, float]:
+def _timed_run(mc, n: int, chunk: int, prefix: str, workers: int) -> tuple[float, dict, int]:
     """(wall time [s], status counts, size of the files [bytes]) of `mc.run(n, ...)` into a
     temporary directory."""
     with tempfile.TemporaryDirectory(prefix=prefix) as out:
@@ -137,21 +138,16 @@ def summary_run(
         run_s, counts, disk = _timed_run(mc, n, chunk, prefix, workers)
         compile_s, steady = mc.compile_seconds[chunk], {}
     else:
-        with tempfile.TemporaryDirectory(prefix="launchjax-mc-bench-cache-") as cache:
-            # The workers are spawned with this environment: each imports launchjax, which
-            # switches the persistent compilation cache on there, so the runs after the
-            # first load XLA's executable from it (`_steady_rate`).
-            before = os.environ.get(CACHE_ENV)
-            os.environ[CACHE_ENV] = cache
-            try:
-                run_s, counts, disk = _timed_run(mc, n, chunk, prefix, workers)
-                compile_s = mc.compile_seconds[chunk]
-                steady = _steady_rate(mc, n, chunk, prefix, workers)
-            finally:
-                if before is None:
-                    del os.environ[CACHE_ENV]
-                else:
-                    os.environ[CACHE_ENV] = before
+        # The workers are spawned with this environment: each imports launchjax, which
+        # switches the persistent compilation cache on there, so the runs after the first
+        # load XLA's executable from it (`_steady_rate`); patch.dict restores the variable.
+        with (
+            tempfile.TemporaryDirectory(prefix="launchjax-mc-bench-cache-") as cache,
+            mock.patch.dict(os.environ, {CACHE_ENV: cache}),
+        ):
+            run_s, counts, disk = _timed_run(mc, n, chunk, prefix, workers)
+            compile_s = mc.compile_seconds[chunk]
+            steady = _steady_rate(mc, n, chunk, prefix, workers)
     flying_s = run_s if workers == 1 else run_s - compile_s
     rate = n / flying_s
     return {
