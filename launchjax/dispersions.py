@@ -109,10 +109,21 @@ class TruncatedNormal:
             )
 
     def transform(self, z, u):
-        a = ndtr((self.lo - self.mean) / self.sigma)
-        b = ndtr((self.hi - self.mean) / self.sigma)
-        p = a + ndtr(z) * (b - a)
-        return jnp.clip(self.mean + self.sigma * ndtri(p), self.lo, self.hi)
+        alpha = (self.lo - self.mean) / self.sigma
+        beta = (self.hi - self.mean) / self.sigma
+        # The inverse CDF is taken in the tail nearer the mean's other side, where Phi is
+        # small and keeps its precision: for an interval in the upper tail (alpha + beta > 0)
+        # the mirror image [-beta, -alpha] is sampled with Phi(-z) and negated, so the draw
+        # still increases with z (correlations keep their sign). Directly, Phi(alpha) and
+        # Phi(beta) round to 1 beyond ~6 sigma, and p to exactly 1: a draw at hi (measured:
+        # 11 of 200 000 draws of [7, 20] sigma at 20, and 8 distinct values in [7.9, 8]).
+        if alpha + beta > 0:
+            alpha, beta, z, sign = -beta, -alpha, -z, -1.0
+        else:
+            sign = 1.0
+        a, b = ndtr(alpha), ndtr(beta)
+        x = self.mean + sign * self.sigma * ndtri(a + ndtr(z) * (b - a))
+        return jnp.clip(x, self.lo, self.hi)
 
     def moments(self) -> tuple[float, float]:
         from scipy.stats import truncnorm

@@ -95,8 +95,9 @@ class Limits:
             reported `max_alpha_rad`, which for launch vehicles covers powered flight only
             (a spent stage has no control authority).
         max_qbar_alpha: q-bar alpha_t [Pa rad] (structural load indicator).
-        ground_impact_fails: a ground impact marks the sample failed (None: when the
-            model has a launch site, i.e. for launch vehicles).
+        ground_impact_fails: a ground impact marks the sample failed (None: for a
+            `LaunchVehicle`, not for other vehicles, e.g. a rail-launched `Rocket`, whose
+            flight to the ground is a landing dispersion).
         stop_on_alpha: with max_alpha, end a flight when alpha_t exceeds it at q-bar
             (`events.IncidenceLimit`) rather than flying the tumble out: a chunk runs as
             long as its slowest sample, and a tumbling one is the slowest.
@@ -375,7 +376,7 @@ def _sample_status(traj, model, limits, max_alpha, max_qa):
     )
     impact_fails = limits.ground_impact_fails
     if impact_fails is None:
-        impact_fails = model.site is not None
+        impact_fails = isinstance(model.vehicle, LaunchVehicle)
     if impact_fails and "ground_impact" in traj.events:
         hit = traj.events["ground_impact"].occurred
         code = jnp.where((code == 0) & hit, SampleStatus.ground_impact, code)
@@ -1015,12 +1016,16 @@ class MonteCarloResult:
         )
 
     def requirement(self, column, limit, side="upper", probability=0.99865, confidence=0.9):
-        """Order-statistics check that `column` <= (or >=) `limit`; failed samples count as
-        violations (Hanson & Beard)."""
+        """Order-statistics check that `column` <= (or >=) `limit` (Hanson & Beard).
+
+        Failed samples count as violations, and so do ok samples where the column does not
+        apply (NaN, e.g. an impact point of a flight that reached orbit): conservative. An
+        infinite value (an unbound orbit's apogee) is compared with the limit like any other.
+        """
         from launchjax import stats
 
         values = self.table[column].to_numpy()
-        mask = self._mask(column)
+        mask = self.ok & ~np.isnan(values)
         return stats.requirement_check(
             values,
             limit,

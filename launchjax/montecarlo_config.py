@@ -15,7 +15,8 @@ the scenario's top-level tables (e.g. a [wind] whose strength and direction are 
                    "truncated_normal" | "uniform" | "lognormal" | "occurrence", its parameters
                    (sigma, mean, lo, hi, median, probability, otherwise), mode = "absolute" |
                    "relative" | "factor" | "replace", per_element = false, unit = "deg"
-                   (parameters given in degrees of a leaf in radians), description
+                   (parameters given in degrees of a leaf in radians; modes "absolute" and
+                   "replace" only), description
     [[correlation]] names = [...], matrix = [[...], ...]
 
 Built-in campaigns live in ``launchjax/data/montecarlo/`` (`builtin_campaigns`).
@@ -59,7 +60,17 @@ def builtin_campaigns() -> dict[str, pathlib.Path]:
 
 def _distribution(t: Table):
     kind = t.choice("distribution", set(DISTRIBUTIONS))
+    default_mode = "factor" if kind == "lognormal" else "absolute"
+    mode = t.choice("mode", set(MODES), default_mode)
     unit = t.choice("unit", {"deg", "rad", "1"}, "1")
+    # A unit converts a draw that is an angle: one added to the leaf (absolute) or put in its
+    # place (replace). A relative or factor draw has no unit, and an angle unit there would
+    # silently rescale it.
+    if unit == "deg" and mode in ("relative", "factor"):
+        raise ScenarioError(
+            f"{t.path}.unit = 'deg' is for mode 'absolute' or 'replace'; a {mode!r} draw has "
+            f"no unit (leave unit out)"
+        )
     s = DEG if unit == "deg" else 1.0
     if kind == "normal":
         dist = Normal(sigma=t.get("sigma") * s, mean=t.get("mean", 0.0) * s)
@@ -73,7 +84,8 @@ def _distribution(t: Table):
     elif kind == "uniform":
         dist = Uniform(lo=t.get("lo") * s, hi=t.get("hi") * s)
     elif kind == "lognormal":
-        dist = LogNormal(sigma=t.get("sigma"), median=t.get("median", 1.0))
+        # sigma is of log(x), without a unit; the median is x's own (an angle with "replace")
+        dist = LogNormal(sigma=t.get("sigma"), median=t.get("median", 1.0) * s)
     else:
         t.used.add("otherwise")
         otherwise = t.data.get("otherwise", math.inf)
@@ -85,7 +97,7 @@ def _distribution(t: Table):
             hi=t.get("hi") * s,
             otherwise=float(otherwise) * (s if math.isfinite(otherwise) else 1.0),
         )
-    return dist
+    return dist, mode
 
 
 def parse_dispersions(dispersions: list, correlations: list = ()) -> DispersionSet:
@@ -102,15 +114,13 @@ def parse_dispersions(dispersions: list, correlations: list = ()) -> DispersionS
         elif not isinstance(path, str):
             raise ScenarioError(f"{t.path}.path must be a string or a list of strings")
         try:
-            dist = _distribution(t)
+            dist, mode = _distribution(t)
         except DispersionError as err:
             raise ScenarioError(f"{t.path} {name!r}: {err}") from err
         t.used.add("per_element")
         per_element = t.data.get("per_element", False)
         if not isinstance(per_element, bool):
             raise ScenarioError(f"{t.path}.per_element must be true or false")
-        default_mode = "factor" if isinstance(dist, LogNormal) else "absolute"
-        mode = t.choice("mode", set(MODES), default_mode)
         entries.append(Dispersion(name, path, dist, mode, per_element, t.text("description")))
         t.done()
     corr = []

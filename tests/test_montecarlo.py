@@ -282,6 +282,24 @@ def test_truncated_uniform_occurrence_and_per_element_draws(many):
     assert np.all(np.abs(c[np.triu_indices(3, 1)]) < 0.03)  # independent elements
 
 
+@pytest.mark.parametrize(
+    "lo, hi", [(-1.5, 0.5), (7.0, 20.0), (-20.0, -7.0), (7.9, 8.0), (2.0, 9.0)]
+)
+def test_truncated_normal_draws_follow_scipy_in_either_tail(lo, hi):
+    from scipy.stats import kstest, truncnorm
+
+    dist = TruncatedNormal(2.0, lo=3.0 + 2.0 * lo, hi=3.0 + 2.0 * hi, mean=3.0)
+    z = jax.random.normal(jax.random.PRNGKey(5), (50_000,))
+    x = np.asarray(dist.transform(z, None))
+    assert np.all((x >= dist.lo) & (x <= dist.hi))
+    # Continuous (before: [7, 20] sigma had draws at exactly hi, [7.9, 8] only 8 values) ...
+    assert np.unique(x).size == x.size
+    assert kstest(x, truncnorm(lo, hi, loc=3.0, scale=2.0).cdf).pvalue > 1e-3
+    # ... and increasing with z, so that correlated draws keep their sign.
+    order = np.argsort(np.asarray(z))
+    assert np.all(np.diff(x[order]) >= 0)
+
+
 def test_correlated_pair_follows_the_gaussian_copula(many):
     from scipy.stats import norm
 
@@ -291,6 +309,46 @@ def test_correlated_pair_follows_the_gaussian_copula(many):
     r = np.corrcoef(a, z_b)[0, 1]
     assert abs(r - 0.6) < 4 * (1 - 0.6**2) / np.sqrt(a.size)
     assert abs(b.mean() - 0.5) < 0.01
+
+
+def test_a_ground_impact_fails_a_launch_vehicle_but_not_a_rocket_by_default():
+    from types import SimpleNamespace
+
+    from launchjax.montecarlo import Limits, _sample_status
+    from launchjax.trajectory import FlightStatus
+
+    traj = SimpleNamespace(
+        status=jnp.asarray(FlightStatus.event),
+        events={"ground_impact": SimpleNamespace(occurred=jnp.asarray(True))},
+    )
+
+    def status(name, **limits):
+        model = FlightModel.from_scenario(lj.load_scenario(builtin_scenarios()[name]))
+        return int(_sample_status(traj, model, Limits(**limits), 0.0, 0.0))
+
+    assert status("falcon9_ft") == SampleStatus.ground_impact
+    # A rail-launched rocket has a launch site too, and landing is how its flight ends
+    # (before, a launch site meant "impact fails": every landing-dispersion sample failed).
+    assert status("rocketpy_shared") == SampleStatus.ok
+    assert status("rocketpy_shared", ground_impact_fails=True) == SampleStatus.ground_impact
+    assert status("falcon9_ft", ground_impact_fails=False) == SampleStatus.ok
+
+
+def test_requirement_counts_failures_and_nan_but_compares_infinite_values():
+    # 2000 ok samples, 3 of them on unbound orbits (apogee +inf), 2 where the column does
+    # not apply (NaN), and one failed sample: "apogee >= 400 km" fails 2 + 1 of them.
+    apogee = np.full(2000, 5e5)
+    apogee[:3], apogee[3:5] = np.inf, np.nan
+    status = np.zeros(2001)
+    status[-1] = SampleStatus.nonfinite
+    res = MonteCarloResult.from_columns(
+        {"index": np.arange(2001), "status": status, "apogee_m": np.append(apogee, np.nan)},
+        ts=np.zeros(1),
+        history_samples=0,
+    )
+    r = res.requirement("apogee_m", 4e5, side="lower")
+    assert (r["n"], r["failures"]) == (2001, 3)  # before: +inf counted as a violation too
+    assert res.requirement("apogee_m", 1e6, side="upper")["failures"] == 6
 
 
 def test_sampling_is_a_function_of_seed_and_index_only():

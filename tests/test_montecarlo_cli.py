@@ -115,6 +115,39 @@ def test_bad_campaign_files_name_the_entry(tmp_path, extra, match):
         load_campaign(_campaign(tmp_path, extra))
 
 
+def test_an_angle_unit_converts_every_distribution_in_absolute_and_replace_modes(tmp_path):
+    entry = '[[dispersion]]\nname = "{n}"\npath = "vehicle.aero.cd"\nunit = "deg"\n{body}\n'
+    bodies = {
+        "normal": 'distribution = "normal"\nsigma = 2.0\nmean = 1.0',
+        "truncated": 'distribution = "truncated_normal"\nsigma = 2.0\nlo = -3.0\nhi = 4.0',
+        "uniform": 'distribution = "uniform"\nlo = -3.0\nhi = 4.0',
+        # A lognormal median is the leaf's own value (here an angle put in its place); its
+        # sigma is of log(x), without a unit. (It was read without the degree: 57 x.)
+        "lognormal": 'distribution = "lognormal"\nsigma = 0.1\nmedian = 90.0\nmode = "replace"',
+        "occurrence": 'distribution = "occurrence"\nprobability = 0.5\nlo = 1.0\nhi = 2.0',
+    }
+    text = "".join(entry.format(n=n, body=b) for n, b in bodies.items())
+    d = {
+        x.name: x.distribution
+        for x in load_campaign(_campaign(tmp_path, text)).dispersions.dispersions
+    }
+    assert (d["normal"].sigma, d["normal"].mean) == pytest.approx((2 * DEG, DEG))
+    assert (d["truncated"].lo, d["truncated"].hi) == pytest.approx((-3 * DEG, 4 * DEG))
+    assert (d["uniform"].lo, d["uniform"].hi) == pytest.approx((-3 * DEG, 4 * DEG))
+    assert (d["lognormal"].median, d["lognormal"].sigma) == pytest.approx((90 * DEG, 0.1))
+    assert (d["occurrence"].lo, d["occurrence"].hi) == pytest.approx((DEG, 2 * DEG))
+
+
+@pytest.mark.parametrize("mode", ["relative", "factor"])
+def test_an_angle_unit_on_a_draw_without_a_unit_is_refused(tmp_path, mode):
+    text = (
+        '[[dispersion]]\nname = "a"\npath = "vehicle.aero.cd"\ndistribution = "normal"\n'
+        f'sigma = 0.1\nmean = 1.0\nunit = "deg"\nmode = "{mode}"\n'
+    )
+    with pytest.raises(ScenarioError, match="unit = 'deg' is for mode 'absolute' or 'replace'"):
+        load_campaign(_campaign(tmp_path, text))
+
+
 def test_the_campaign_file_chooses_the_batching(tmp_path):
     path = _campaign(tmp_path, '[montecarlo]\nbatching = "vmap"\n')
     assert load_campaign(path).batching == "vmap"
