@@ -73,18 +73,31 @@ class AirData(eqx.Module):
     w_b: Float[Array, "3"]  # inertial body rate
 
 
+AIRSPEED_FLOOR = 1e-6
+"""Airspeed [m/s] below which the flow angles are 0: the air-relative velocity of a vehicle
+held on the pad is round-off (~1e-14 m/s, from integrating the Earth's rotation), and its
+direction, an arbitrary alpha_t up to 180 deg, would reach the reported peaks."""
+
+
 def air_data(v_air_b, density, speed_of_sound, w_air_b, w_b) -> AirData:
-    """Air data from the air-relative velocity in body axes and the local atmosphere."""
+    """Air data from the air-relative velocity in body axes and the local atmosphere.
+
+    alpha, beta and alpha_t are 0 below `AIRSPEED_FLOOR` (with zero derivatives)."""
     u, v, w = v_air_b[0], v_air_b[1], v_air_b[2]
     speed = safe_norm(v_air_b)
+    moving = speed > AIRSPEED_FLOOR
+
+    def angle(y, x):
+        return jnp.where(moving, safe_atan2(y, x), 0.0)
+
     return AirData(
         v_air_b=v_air_b,
         airspeed=speed,
         mach=speed / speed_of_sound,
         qbar=0.5 * density * speed**2,
-        alpha=safe_atan2(w, u),
-        beta=safe_atan2(v, safe_norm(jnp.stack([u, w]))),
-        alpha_total=safe_atan2(safe_norm(jnp.stack([v, w])), u),
+        alpha=angle(w, u),
+        beta=angle(v, safe_norm(jnp.stack([u, w]))),
+        alpha_total=angle(safe_norm(jnp.stack([v, w])), u),
         density=density,
         w_air_b=w_air_b,
         w_b=w_b,

@@ -75,6 +75,16 @@ def test_air_data_angles_round_trip_from_alpha_beta():
     np.testing.assert_allclose(air.alpha_total, np.arccos(np.cos(alpha) * np.cos(beta)), rtol=1e-12)
 
 
+def test_air_data_angles_are_zero_for_round_off_airspeed():
+    # On the pad the air-relative velocity is round-off of the Earth's rotation, ~1e-14
+    # m/s: its direction is no angle of attack (before: alpha_t up to 180 deg in summaries).
+    air = _air([-1e-14, 3e-15, -2e-15])
+    for name in ("alpha", "beta", "alpha_total"):
+        assert float(getattr(air, name)) == 0.0, name
+    slow = _air([1e-4, 0.0, 1e-5])  # above the floor: a real, if slow, flow
+    np.testing.assert_allclose(slow.alpha, np.arctan2(1e-5, 1e-4), rtol=1e-14)
+
+
 def test_air_data_zero_and_gradient_safe_at_rest():
     air = _air(np.zeros(3))
     for name in ("airspeed", "mach", "qbar", "alpha", "beta", "alpha_total"):
