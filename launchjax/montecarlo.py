@@ -56,9 +56,9 @@ from launchjax.guidance import AbstractGuidance
 from launchjax.launch_site import LaunchSite
 from launchjax.launch_vehicle import LaunchVehicle
 from launchjax.massprops import LinearMassProperties
-from launchjax.numerics import check_option
+from launchjax.numerics import check_option, output_grid
 from launchjax.simulate import Tolerance, simulate
-from launchjax.trajectory import FlightStatus, channels, peak
+from launchjax.trajectory import FlightStatus, channels, peak_to_end, with_rows
 
 __all__ = [
     "FlightModel",
@@ -239,37 +239,52 @@ def _cutoff(traj, model: FlightModel):
     return jnp.asarray(True), traj.t_final, traj.y_final
 
 
-def summary_channels(traj, model: FlightModel) -> tuple[dict, dict]:
-    """(channels at the output times, channels at the cut-off) from one evaluation.
+def summary_channels(traj, model: FlightModel) -> tuple[dict, dict, dict]:
+    """(channels at the output times, at the cut-off, at the end of the flight) from one
+    evaluation.
 
-    The cut-off state is appended to the output grid so that the diagnostics and channels
-    are traced (and differentiated) once; its downrange is from the first output point.
+    The cut-off and end states are appended to the output grid so that the diagnostics and
+    channels are traced (and differentiated) once; their downrange is from the first output
+    point.
     """
     _, t_c, y_c = _cutoff(traj, model)
-    ys = jax.tree.map(lambda a, b: jnp.concatenate([a, b[None]]), traj.ys, y_c)
-    ts = jnp.append(traj.ts, t_c)
-    phases = jnp.append(traj.phases, traj.phases[-1])
+    last_phase = traj.phases[-1]
+    ts, ys, phases = with_rows(
+        traj.ts,
+        traj.ys,
+        traj.phases,
+        [(t_c, y_c, last_phase), (traj.t_final, traj.y_final, last_phase)],
+    )
     ch = channels(ts, ys, diagnostics(ts, ys, traj.vehicle, traj.env, phases), traj.env)
-    return {k: v[:-1] for k, v in ch.items()}, {k: v[-1] for k, v in ch.items()}
+    return (
+        {k: v[:-2] for k, v in ch.items()},
+        {k: v[-2] for k, v in ch.items()},
+        {k: v[-1] for k, v in ch.items()},
+    )
 
 
 def flight_summary(
-    traj, model: FlightModel, limits: Limits = Limits(), ch=None, ch_cutoff=None
+    traj, model: FlightModel, limits: Limits = Limits(), ch=None, ch_cutoff=None, ch_end=None
 ) -> dict:
     """Per-flight scalars (traceable; vmap it): status, peaks, cut-off state, orbit, IIP.
 
-    Peaks are over the valid output times, refined by `trajectory.peak`. The cut-off is the
-    orbit-insertion event if the flight has one, else the last stage's burnout, else the end
-    of the flight; quantities that do not apply are NaN (e.g. the impact point of an orbit).
-    `ch`, `ch_cutoff`: the channels of `summary_channels`, if the caller has them.
+    Peaks are over the valid output times, refined by `trajectory.peak`, and the end of the
+    flight (`trajectory.peak_to_end`). The cut-off is the orbit-insertion event if the flight
+    has one, else the last stage's burnout, else the end of the flight; the final values
+    are at the end of the flight (a terminal event falls between output times); quantities
+    that do not apply are NaN (e.g. the impact point of an orbit). `ch`, `ch_cutoff`,
+    `ch_end`: the channels of `summary_channels`, if the caller has them.
     """
     vehicle, env = traj.vehicle, traj.env
-    if ch is None or ch_cutoff is None:
-        ch, ch_cutoff = summary_channels(traj, model)
+    if ch is None or ch_cutoff is None or ch_end is None:
+        ch, ch_cutoff, ch_end = summary_channels(traj, model)
     valid = traj.valid
-    t_q, q = peak(traj.ts, ch["qbar_pa"], valid)
+    t_q, q = peak_to_end(traj.ts, ch["qbar_pa"], valid, traj.t_final, ch_end["qbar_pa"])
     k_q = jnp.argmin(jnp.abs(traj.ts - t_q))
-    t_qa, qa = peak(traj.ts, ch["qbar_alpha_pa_rad"], valid)
+    mach_q = jnp.where(t_q == traj.t_final, ch_end["mach"], ch["mach"][k_q])
+    t_qa, qa = peak_to_end(
+        traj.ts, ch["qbar_alpha_pa_rad"], valid, traj.t_final, ch_end["qbar_alpha_pa_rad"]
+    )
     alpha_on = valid & (ch["qbar_pa"] >= limits.alpha_qbar_floor)
     powered = _powered_phases(vehicle)
     if powered is not None:  # incidence is controlled (and checked) in powered flight
@@ -289,7 +304,7 @@ def flight_summary(
         "solver_steps": traj.num_steps.astype(float),
         "max_qbar_pa": q,
         "max_qbar_time_s": t_q,
-        "max_qbar_mach": ch["mach"][k_q],
+        "max_qbar_mach": mach_q,
         "max_qbar_alpha_pa_rad": qa,
         "max_qbar_alpha_time_s": t_qa,
         "max_alpha_rad": max_alpha,
@@ -305,9 +320,8 @@ def flight_summary(
         "cutoff_longitude_rad": at_cutoff(c2["longitude_rad"]),
         "cutoff_mass_kg": at_cutoff(y_c.m),
     }
-    last = jnp.max(jnp.where(valid, jnp.arange(traj.ts.shape[0]), 0))
     for key in ("altitude_m", "downrange_m", "speed_earth_m_s", "mass_kg"):
-        out[f"final_{key}"] = ch[key][last]
+        out[f"final_{key}"] = ch_end[key]
     for ev_name, rec in traj.events.items():
         out[f"event.{ev_name}_s"] = jnp.where(rec.occurred, rec.t, nan)
 
@@ -516,8 +530,7 @@ class MonteCarlo:
         """A campaign over a `Scenario` (its t1, solver, tolerance; output grid `output_step`)."""
         if not output_step > 0:
             raise ValueError(f"output_step must be > 0, got {output_step}")
-        n = int(round((scenario.t1 - scenario.t0) / output_step))
-        ts = np.minimum(scenario.t0 + output_step * np.arange(n + 1), scenario.t1)
+        ts = output_grid(scenario.t0, scenario.t1, output_step)
         kw.setdefault("solver", scenario.solver)
         kw.setdefault("tolerance", scenario.tolerance)
         return cls(FlightModel.from_scenario(scenario), dispersions, t1=scenario.t1, ts=ts, **kw)
@@ -569,8 +582,8 @@ class MonteCarlo:
             max_steps=self.max_steps,
             **kwargs,
         )
-        ch, ch_cutoff = summary_channels(traj, dispersed)
-        summary = flight_summary(traj, dispersed, self.limits, ch, ch_cutoff)
+        ch, ch_cutoff, ch_end = summary_channels(traj, dispersed)
+        summary = flight_summary(traj, dispersed, self.limits, ch, ch_cutoff, ch_end)
         hist = {c: jnp.where(traj.valid, ch[c], jnp.nan) for c in self.history_channels}
         return summary, hist
 

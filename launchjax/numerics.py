@@ -37,6 +37,7 @@ __all__ = [
     "check_in_range",
     "check_knots",
     "check_option",
+    "output_grid",
 ]
 
 
@@ -277,3 +278,10 @@ def check_option(name: str, value, allowed) -> None:
     """Raise ValueError naming `name` unless `value` is one of `allowed`."""
     if value not in allowed:
         raise ValueError(f"{name} must be one of {sorted(allowed)!r}, got {value!r}")
+
+
+def output_grid(t0: float, t1: float, step: float) -> np.ndarray:
+    """Output times t0, t0 + step, ... and t1 itself: the last interval is shorter when the
+    span is not a whole number of steps (within round-off, 1e-9 of a step)."""
+    n = max(math.ceil((t1 - t0) / step - 1e-9), 0)
+    return np.minimum(t0 + step * np.arange(n + 1), t1)

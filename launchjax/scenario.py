@@ -51,6 +51,7 @@ from launchjax.environment import EllipsoidEarth, Environment, FlatEarth
 from launchjax.events import Apogee, GroundImpact, OrbitInsertion
 from launchjax.initial import initial_state
 from launchjax.launch_site import LaunchSite
+from launchjax.numerics import output_grid
 from launchjax.rocket_config import parse_rail_site, parse_rocket
 from launchjax.simulate import SOLVERS, Tolerance, simulate
 from launchjax.trajectory import Trajectory
@@ -378,8 +379,7 @@ def parse_scenario(data: dict, name: str = "scenario") -> Scenario:
         vehicle = _vehicle(vehicle_table)
         y0 = _initial(top.table("initial"), env, float(vehicle.mass), t0)
     top.done()
-    n = int(round((t1 - t0) / step))
-    ts = np.minimum(t0 + step * np.arange(n + 1), t1)
+    ts = output_grid(t0, t1, step)
     return Scenario(
         name=name,
         title=title,

@@ -27,18 +27,22 @@ _FINAL = (
 
 
 def summarize(traj) -> dict:
-    """A JSON-ready dict of the flight's key numbers (a single, unbatched trajectory)."""
+    """A JSON-ready dict of the flight's key numbers (a single, unbatched trajectory).
+
+    "final" is the state at the end of the flight (`Trajectory.end_channels`: a terminal
+    event falls between output times), and the peaks include it (`Trajectory.peak`)."""
     ch = {k: np.asarray(v) for k, v in traj.channels().items()}
+    end = {k: np.asarray(v) for k, v in traj.end_channels().items()}
     valid = np.asarray(traj.valid)
-    last = np.flatnonzero(valid)[-1]
     t_q, q = (float(x) for x in traj.peak("qbar_pa"))
     t_qa, qa = (float(x) for x in traj.peak("qbar_alpha_pa_rad"))
     k_q = int(np.argmin(np.abs(ch["time_s"] - t_q)))
+    mach_q = end["mach"] if t_q == float(traj.t_final) else ch["mach"][k_q]
     return {
         "status": traj.status_name(),
         "t_final_s": float(traj.t_final),
         "solver_steps": int(traj.num_steps),
-        "max_q": {"t_s": t_q, "qbar_pa": q, "mach": float(ch["mach"][k_q])},
+        "max_q": {"t_s": t_q, "qbar_pa": q, "mach": float(mach_q)},
         "max_q_alpha": {"t_s": t_qa, "qbar_alpha_pa_rad": qa},
         "max_alpha_total_rad": float(ch["alpha_total_rad"][valid].max()),
         "max_gimbal_delta_rad": float(ch["gimbal_delta_rad"][valid].max()),
@@ -48,7 +52,7 @@ def summarize(traj) -> dict:
                 traj.events.items(), key=lambda kv: (not bool(kv[1].occurred), float(kv[1].t))
             )
         },
-        "final": {k: float(ch[k][last]) for k in _FINAL},
+        "final": {k: float(end[k]) for k in _FINAL},
     }
 
 

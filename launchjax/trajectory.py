@@ -82,13 +82,29 @@ class Trajectory(eqx.Module):
         compilation cache is on (`launchjax.programs`)."""
         return programs.call("channels", _channels, _channels_jit, self)
 
-    def peak(self, channel: str) -> tuple[Array, Array]:
-        """(time [s], value) of the maximum of a channel over the valid output times.
+    def end_channels(self) -> dict[str, Array]:
+        """The channels at the end of the flight (t_final, y_final): name -> scalar.
 
-        The sample maximum refined by the parabola through it and its two neighbours (exact
-        for a locally quadratic peak); the sample itself at the ends of the record.
+        A terminal event (ground impact, apogee, orbit insertion) ends a flight between two
+        output times; the last valid output row can be up to one output step before it.
+        Downrange is from the first output point, as in `channels`."""
+        return programs.call("end_channels", _end_channels, _end_channels_jit, self)
+
+    def peak(self, channel: str) -> tuple[Array, Array]:
+        """(time [s], value) of the maximum of a channel over the flight.
+
+        The sample maximum over the valid output times, refined by the parabola through it
+        and its two neighbours (exact for a locally quadratic peak; the sample itself at the
+        ends of the record), or the value at the end of the flight (`end_channels`) where
+        that is larger: e.g. q-bar still rising at a ground impact between output times.
         """
-        return peak(self.ts, self.channels()[channel], self.valid)
+        return peak_to_end(
+            self.ts,
+            self.channels()[channel],
+            self.valid,
+            self.t_final,
+            self.end_channels()[channel],
+        )
 
     def to_csv(self, path, only_valid: bool = True) -> None:
         """Write `channels()` as CSV with unit-suffixed column names (pandas.read_csv)."""
@@ -118,6 +134,29 @@ def _channels(traj: Trajectory) -> dict[str, Array]:
 
 
 _channels_jit = eqx.filter_jit(_channels)
+
+
+def with_rows(ts, ys: FlightState, phases, rows) -> tuple:
+    """(ts, ys, phases) with `rows`, a sequence of (t, state, phase), appended."""
+    ts = jnp.concatenate([ts, jnp.stack([t for t, _, _ in rows])])
+    ys = jax.tree.map(
+        lambda a, *b: jnp.concatenate([a, jnp.stack(b)]), ys, *[y for _, y, _ in rows]
+    )
+    phases = jnp.concatenate([phases, jnp.stack([jnp.asarray(p) for _, _, p in rows])])
+    return ts, ys, phases
+
+
+def _end_channels(traj: Trajectory) -> dict[str, Array]:
+    # The end state appended to the output grid: its downrange is from the first point. Its
+    # phase is the last row's (the rows after a terminal event hold the end state).
+    ts, ys, phases = with_rows(
+        traj.ts, traj.ys, traj.phases, [(traj.t_final, traj.y_final, traj.phases[-1])]
+    )
+    ch = channels(ts, ys, diagnostics(ts, ys, traj.vehicle, traj.env, phases), traj.env)
+    return {k: v[-1] for k, v in ch.items()}
+
+
+_end_channels_jit = eqx.filter_jit(_end_channels)
 
 
 def channels(ts, ys: FlightState, diag: Diagnostics, env) -> dict[str, Array]:
@@ -186,6 +225,14 @@ def channels(ts, ys: FlightState, diag: Diagnostics, env) -> dict[str, Array]:
 def downrange(latitude, longitude, env) -> Array:
     """Surface distance [m] of each point from the first (see `surface_distance`)."""
     return env.shape.surface_distance(latitude[0], longitude[0], latitude, longitude)
+
+
+@jax.jit
+def peak_to_end(ts, values, valid, t_end, value_end) -> tuple[Array, Array]:
+    """`peak` over the valid samples, or (t_end, value_end) where that is larger."""
+    t_peak, y_peak = peak(ts, values, valid)
+    end = value_end > y_peak
+    return jnp.where(end, t_end, t_peak), jnp.where(end, value_end, y_peak)
 
 
 @jax.jit  # one program when called eagerly (`summarize`), not one per operation

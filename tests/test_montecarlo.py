@@ -149,6 +149,18 @@ def test_campaign_flies_and_flags_the_broken_samples(mc, reference):
     assert np.all(np.isfinite(reference["event.ground_impact_s"][~broken]))
 
 
+def test_final_values_and_peaks_are_at_the_end_of_the_flight(reference):
+    # The ground impact ends each flight between two of the 1 s output times: the final
+    # values are the impact state's (before: the last output row's, up to 1 s earlier, e.g.
+    # tens of metres up), and q-bar, still rising at impact, peaks there.
+    ok = reference["status"].to_numpy() == SampleStatus.ok
+    t_hit = reference["event.ground_impact_s"].to_numpy()[ok]
+    assert np.all(t_hit % 1.0 > 1e-6)  # between output times
+    np.testing.assert_allclose(reference["final_altitude_m"].to_numpy()[ok], 0.0, atol=1e-6)
+    np.testing.assert_allclose(reference["t_final_s"].to_numpy()[ok], t_hit, rtol=1e-12)
+    np.testing.assert_allclose(reference["max_qbar_time_s"].to_numpy()[ok], t_hit, rtol=1e-12)
+
+
 def test_a_failed_sample_leaves_the_others_unchanged_and_out_of_the_statistics(mc, reference):
     good = reference["index"].to_numpy()[reference["status"].to_numpy() == 0]
     alone = mc.run_indices(good[:7], chunk=7)  # a batch of good samples only

@@ -173,3 +173,45 @@ def test_run_command_writes_csv_netcdf_json(tmp_path, capsys):
     pd = pytest.importorskip("pandas")
     frame = pd.read_csv(csv_path)
     assert len(frame) == 301 and frame["altitude_m"].iloc[0] == pytest.approx(9144.0)
+
+
+@pytest.mark.parametrize(
+    "t0, t1, step, last_two",
+    [
+        (0.0, 30.0, 0.1, (29.9, 30.0)),
+        (0.0, 30.04, 0.1, (30.0, 30.04)),
+        (2.0, 3.0, 0.45, (2.9, 3.0)),
+    ],
+)
+def test_the_output_grid_ends_at_the_final_time(t0, t1, step, last_two):
+    # Before, the step count was rounded: 30.04 s in 0.1 s steps ended the output at 30.0 s
+    # and the flight's last 0.04 s were never saved.
+    data = tomllib.loads(cli.builtin_scenarios()["nesc_01"].read_text())
+    data["simulation"] |= {"t_start_s": t0, "t_final_s": t1, "output_step_s": step}
+    ts = parse_scenario(data).ts
+    np.testing.assert_allclose(ts[-2:], last_two, rtol=1e-12)
+    assert (
+        ts[0] == t0 and np.all(np.diff(ts) > 0) and np.all(np.diff(ts)[:-1] == pytest.approx(step))
+    )
+
+
+@pytest.mark.slow  # one short NESC flight
+def test_the_summary_is_of_the_end_of_a_flight_that_an_event_ends():
+    from launchjax.summary import summarize
+
+    # NESC case 01's sphere falls from 30 000 ft and hits the ground between two of the
+    # 0.5 s output times (about 43.3 s): "final" is the impact state and q-bar, still
+    # rising, peaks there (before: the last output row, 0.29 s and 124 m earlier).
+    data = tomllib.loads(cli.builtin_scenarios()["nesc_01"].read_text())
+    data["simulation"] |= {"t_final_s": 60.0, "output_step_s": 0.5}
+    traj = parse_scenario(data).simulate()
+    s = summarize(traj)
+    assert s["status"] == "event" and s["t_final_s"] % 0.5 > 0.01
+    assert s["final"]["time_s"] == s["t_final_s"]
+    assert s["final"]["altitude_m"] == pytest.approx(0.0, abs=1e-6)
+    speed = float(
+        np.linalg.norm(traj.y_final.v_i - np.cross([0, 0, traj.env.omega], traj.y_final.r_i))
+    )
+    assert s["final"]["speed_earth_m_s"] == pytest.approx(speed, rel=1e-9)
+    assert s["max_q"]["t_s"] == s["t_final_s"]
+    assert s["max_q"]["qbar_pa"] == pytest.approx(s["final"]["qbar_pa"], rel=1e-12)
