@@ -4,12 +4,19 @@ At engine cut-off GNC reports the orbit for orbital flights and, for sub-orbital
 instantaneous impact point (IIP): where the vehicle would land flying on in vacuum under
 point-mass gravity. Both are closed forms of the inertial state (r_i, v_i) and mu:
 
-- elements: h = r x v, e = (v x h) / mu - r / |r|, a = 1 / (2/|r| - |v|^2 / mu),
-  inclination = acos(h_z / |h|), perigee/apogee radii a (1 -+ e).
-- IIP: the conic r(nu) = p / (1 + e cos nu) meets the sphere |r| = R at the descending
-  crossing nu_i = 2 pi - acos((p/R - 1) / e); the flight time from Kepler's equation
-  (eccentric anomalies), and the impact's Earth-fixed position rotated by the Earth's
-  rotation over the flight (C_ei(t_impact) r_i).
+- elements: h = r x v, e = (v x h) / mu - r / |r|, a = -mu / (2 E) from the specific energy
+  E = v^2/2 - mu/r (bound when E < 0), inclination = acos(h_z / |h|), perigee radius
+  r_p = p / (1 + e) with p = h^2 / mu, apogee radius 2 a - r_p.
+- IIP: by eccentric anomalies, which need no angular momentum (a vertical flight, h -> 0, is
+  a conic like any other): e cos E = 1 - r / a, e sin E = r.v / sqrt(mu a). The orbit meets
+  the sphere |r| = R descending at e cos E_i = 1 - R / a, e sin E_i < 0; the flight time
+  from Kepler's equation, the impact position from the Lagrange coefficients
+  f = 1 - a / r (1 - cos dE), g = tof - sqrt(a^3 / mu) (dE - sin dE), and its Earth-fixed
+  position rotated by the Earth's rotation over the flight (C_ei(t_impact) r_i).
+
+Written through the true anomaly and p / (1 -+ e), as launchjax had them until 2026-12-24,
+both lose a near-vertical state (0 / 0 as h -> 0): 2 km/s straight up from 100 km gave an
+apogee of inf and no impact, and with 1 mm/s across it an impact 114 s late.
 
 Everything is traceable and NaN-free: quantities that do not exist (no impact for an orbit
 whose perigee clears R, or a hyperbolic one) are returned with `impacts` False and NaN
@@ -20,7 +27,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from launchjax.numerics import safe_atan2, safe_norm
+from launchjax.numerics import safe_atan2, safe_norm, safe_sqrt
 
 __all__ = ["elements", "impact_point"]
 
@@ -38,19 +45,16 @@ def elements(r_i, v_i, mu) -> dict:
     a = -mu / (2.0 * energy)
     p = jnp.sum(h**2) / mu
     inclination = safe_atan2(jnp.hypot(h[0], h[1]), h[2])
-    bound = e < 1.0
+    r_p = p / (1.0 + e)
+    bound = energy < 0.0
     return {
         "semi_major_axis_m": a,
         "eccentricity": e,
         "inclination_rad": inclination,
-        "perigee_radius_m": p / (1.0 + e),
-        "apogee_radius_m": jnp.where(bound, p / jnp.where(bound, 1.0 - e, 1.0), jnp.inf),
+        "perigee_radius_m": r_p,
+        "apogee_radius_m": jnp.where(bound, 2.0 * a - r_p, jnp.inf),
         "energy_j_kg": energy,
     }
-
-
-def _eccentric_anomaly(nu, e):
-    return safe_atan2(jnp.sqrt(1.0 - e**2) * jnp.sin(nu), e + jnp.cos(nu))
 
 
 def impact_point(r_i, v_i, t, mu, radius, env) -> dict:
@@ -69,33 +73,23 @@ def impact_point(r_i, v_i, t, mu, radius, env) -> dict:
         of the impact point on the sphere), flight_time_s (from t).
     """
     r = safe_norm(r_i)
-    h_vec = jnp.cross(r_i, v_i)
-    h2 = jnp.sum(h_vec**2)
-    e_vec = jnp.cross(v_i, h_vec) / mu - r_i / r
-    e = safe_norm(e_vec)
-    p = h2 / mu
-    x = (p / radius - 1.0) / jnp.where(e > 0, e, 1.0)
-    impacts = (e < 1.0) & (e > 0) & (jnp.abs(x) <= 1.0) & (r >= radius)
-    e_s = jnp.where(impacts, e, 0.5)
-    x_s = jnp.where(impacts, x, 0.0)
-    # True anomaly of the state in [0, 2 pi), the impact's on the descending branch.
-    # Clipped just inside [-1, 1]: arccos' is then finite (no inf x 0 in gradients).
-    edge = 1.0 - 1e-15
-    cos_nu0 = jnp.clip((p / r - 1.0) / e_s, -edge, edge)
-    nu0 = jnp.where(jnp.sum(r_i * v_i) >= 0, jnp.arccos(cos_nu0), 2 * jnp.pi - jnp.arccos(cos_nu0))
-    nu_i = 2 * jnp.pi - jnp.arccos(jnp.clip(x_s, -edge, edge))
-    big_e0 = jnp.mod(_eccentric_anomaly(nu0, e_s), 2 * jnp.pi)
-    big_ei = jnp.mod(_eccentric_anomaly(nu_i, e_s), 2 * jnp.pi)
-    m0 = big_e0 - e_s * jnp.sin(big_e0)
-    mi = big_ei - e_s * jnp.sin(big_ei)
-    a = p / (1.0 - e_s**2)
-    n = jnp.sqrt(mu / a**3)
-    tof = jnp.mod(mi - m0, 2 * jnp.pi) / n
-    # Impact direction: the state's direction turned by (nu_i - nu0) in the orbit plane.
-    u0 = r_i / r
-    w = h_vec / jnp.sqrt(jnp.where(h2 > 0, h2, 1.0))
-    dnu = nu_i - nu0
-    u_i = jnp.cos(dnu) * u0 + jnp.sin(dnu) * jnp.cross(w, u0)
+    energy = 0.5 * jnp.sum(v_i**2) - mu / r
+    bound = energy < 0.0
+    a = -mu / (2.0 * jnp.where(bound, energy, -1.0))  # (a stand-in where not bound)
+    ec0 = 1.0 - r / a  # e cos E0
+    es0 = jnp.sum(r_i * v_i) / jnp.sqrt(mu * a)  # e sin E0
+    e2 = ec0**2 + es0**2
+    eci = 1.0 - radius / a  # e cos E_i on the impact sphere
+    impacts = bound & (e2 >= eci**2) & (r >= radius)  # perigee <= R <= apogee, from above
+    esi = -safe_sqrt(jnp.where(impacts, e2 - eci**2, 0.0))  # descending: sin E_i < 0
+    d_e = jnp.mod(safe_atan2(esi, eci) - safe_atan2(es0, ec0), 2 * jnp.pi)
+    time_scale = a * jnp.sqrt(a / mu)  # 1 / mean motion
+    tof = time_scale * (d_e - esi + es0)  # Kepler: dM = dE - e sin E_i + e sin E0
+    # Lagrange coefficients: the impact position in the plane of r_i and v_i.
+    f = 1.0 - a / r * (1.0 - jnp.cos(d_e))
+    g = tof - time_scale * (d_e - jnp.sin(d_e))
+    r_imp = f * r_i + g * v_i
+    u_i = r_imp / safe_norm(r_imp)
     t_imp = t + tof
     r_e = env.dcm_ei(t_imp) @ (radius * u_i)
     lat, lon, _ = env.shape.geodetic(r_e)

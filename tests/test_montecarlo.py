@@ -508,6 +508,50 @@ def test_impact_point_matches_an_integrated_vacuum_flight():
     assert float(iip["longitude_rad"]) == pytest.approx(float(lon), abs=1e-8)
 
 
+@pytest.mark.parametrize("v_across", [0.0, 1e-3, 1.0, 300.0])
+def test_apogee_and_impact_of_a_near_vertical_state_match_an_integrated_conic(v_across):
+    """2 km/s up from 100 km over a non-rotating sphere, with 0 to 300 m/s across: the
+    apogee and the impact (time and place) against scipy's two-body integration. (Through
+    the true anomaly, straight up had an infinite apogee and no impact, and 1 mm/s across an
+    impact 114 s late.)"""
+    from scipy.integrate import solve_ivp
+
+    mu, radius = 3.986004418e14, 6371e3
+    r0 = np.array([radius + 100e3, 0.0, 0.0])
+    v0 = np.array([2000.0, v_across, 0.0])
+
+    def two_body(t, y):
+        return np.concatenate([y[3:], -mu * y[:3] / np.linalg.norm(y[:3]) ** 3])
+
+    def hit(t, y):
+        return np.linalg.norm(y[:3]) - radius
+
+    hit.terminal, hit.direction = True, -1
+    ref = solve_ivp(
+        two_body,
+        (0, 5000),
+        np.concatenate([r0, v0]),
+        method="DOP853",
+        rtol=1e-12,
+        atol=1e-6,
+        events=hit,
+        dense_output=True,
+    )
+    t_hit, r_hit = ref.t_events[0][0], ref.y_events[0][0][:3]
+    ts = np.linspace(0, t_hit, 20001)
+    r_max = np.max(np.linalg.norm(ref.sol(ts)[:3], axis=0))
+    el = orbit.elements(jnp.asarray(r0), jnp.asarray(v0), mu)
+    assert float(el["apogee_radius_m"]) == pytest.approx(r_max, abs=1.0)
+    env = lj.Environment.spherical(radius=radius, gravity=lj.PointMassGravity(mu))
+    assert float(env.omega) == 0.0
+    iip = orbit.impact_point(jnp.asarray(r0), jnp.asarray(v0), 0.0, mu, radius, env)
+    assert bool(iip["impacts"])
+    assert float(iip["time_s"]) == pytest.approx(t_hit, abs=1e-6)
+    lat, lon, _ = env.shape.geodetic(jnp.asarray(r_hit))
+    assert float(iip["latitude_rad"]) == pytest.approx(float(lat), abs=1e-9)
+    assert float(iip["longitude_rad"]) == pytest.approx(float(lon), abs=1e-9)
+
+
 def test_orbit_elements_of_circular_and_escaping_states():
     mu, r = 3.986004418e14, 7000e3
     v = np.sqrt(mu / r)
