@@ -136,6 +136,10 @@ _flight_jit = eqx.filter_jit(_flight)
 def _earth(t: _Table):
     preset = t.choice("preset", {"nesc", "wgs84"}, "wgs84")
     shape_name = t.choice("shape", {"wgs84", "sphere", "flat"}, "wgs84")
+    if shape_name == "wgs84" and "radius_m" in t.data:
+        raise ScenarioError(
+            "earth.radius_m is for shape 'sphere' or 'flat' (the WGS 84 ellipsoid has its own axes)"
+        )
     radius = t.get("radius_m", WGS84_A, lo=0, strict_lo=True)
     default_rate = NESC_OMEGA if preset == "nesc" else WGS84_OMEGA
     rate = t.get("rotation_rate_rad_s", 0.0 if shape_name == "flat" else default_rate)
@@ -150,9 +154,12 @@ def _earth(t: _Table):
     return preset, shape, rate
 
 
-def _gravity(t: _Table, preset: str):
+def _gravity(t: _Table, preset: str, flat: bool):
     default = "j2" if preset == "nesc" else "zonal"
     model = t.choice("model", {"zonal", "j2", "point_mass", "uniform"}, default)
+    if model == "uniform" and not flat:
+        # Uniform gravity points along -x: down on the flat Earth only (x is its up).
+        raise ScenarioError("gravity.model = 'uniform' needs earth.shape = 'flat'")
     mu = t.get("mu_m3_s2", NESC_MU if preset == "nesc" else WGS84_MU, lo=0, strict_lo=True)
     radius = t.get("radius_m", WGS84_A, lo=0, strict_lo=True)
     if model == "zonal":
@@ -352,7 +359,7 @@ def parse_scenario(data: dict, name: str = "scenario") -> Scenario:
     env = Environment(
         shape=shape,
         omega=rate,
-        gravity=_gravity(top.table("gravity"), preset),
+        gravity=_gravity(top.table("gravity"), preset, isinstance(shape, FlatEarth)),
         atmosphere=_atmosphere(top.table("atmosphere")),
         wind=_wind(top.table("wind")),
     )

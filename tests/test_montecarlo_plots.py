@@ -81,3 +81,21 @@ def test_every_sample_failed(tmp_path):
     cols["status"][:] = SampleStatus.max_steps
     result = MonteCarloResult.from_columns(cols, np.arange(30.0), 3)
     assert names(montecarlo_plots(result, tmp_path)) == ["trajectory_fan.png"]
+
+
+def test_impact_offsets_across_the_antimeridian():
+    import pandas as pd
+
+    from launchjax.constants import WGS84_A
+    from launchjax.montecarlo_report import impact_offsets
+
+    # Four impacts 0.001 and 0.003 rad either side of 180 deg E/W, at 10 deg N: 6.3 and
+    # 18.8 km east and west of their mean (before: the mean near 0 deg, offsets 20 000 km).
+    d = np.array([-0.003, -0.001, 0.001, 0.003])
+    lon = np.where(d < 0, np.pi + d, -np.pi + d)
+    lat = np.full(4, np.deg2rad(10.0))
+    table = pd.DataFrame({"impact_latitude_rad": lat, "impact_longitude_rad": lon})
+    east, north, mask = impact_offsets(table, np.ones(4, bool))
+    assert mask.all()
+    np.testing.assert_allclose(east, WGS84_A * np.cos(lat[0]) * d, rtol=1e-9)
+    np.testing.assert_allclose(north, 0.0, atol=1e-6)

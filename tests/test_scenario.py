@@ -111,6 +111,13 @@ ERRORS = {
         ["a", 1.0, 1.0],
         ["vehicle.inertia_kg_m2", "'a'", "numbers"],
     ),
+    # Keys that would be ignored or wrong with the rest of the file (before: accepted).
+    "radius of WGS 84": ("earth.radius_m", 6.4e6, ["earth.radius_m", "'sphere' or 'flat'"]),
+    "uniform gravity on a round Earth": (
+        "gravity.model",
+        "uniform",
+        ["gravity.model = 'uniform'", "earth.shape = 'flat'"],
+    ),
     "bad event": (
         "simulation.events",
         ["landing"],
