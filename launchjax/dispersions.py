@@ -181,6 +181,11 @@ class Occurrence:
     For failures that happen or not, e.g. an engine out at a uniformly drawn time:
     ``Dispersion("engine_out", "vehicle.stages[0].engine_out_time", Occurrence(0.01, 0, 162),
     mode="replace")``.
+
+    The event happens where the draw's normal z is low (Phi(z) < probability). In a
+    correlation group that makes a positive correlation mean "less likely to happen when the
+    partner is high", and, with the default otherwise = +inf, the value rises with z either
+    way; the time within [lo, hi] is an independent uniform.
     """
 
     probability: float

@@ -7,8 +7,11 @@ are a function y = f(x) of the draws x. Linearised at the draws' means x0,
     y ~ f(x0) + J (x - x0),    J = df/dx (one forward-mode pass, `jax.jacfwd`),
     Cov(y) ~ J Cov(x) J^T,
 
-with Cov(x) from the distributions' variances and the correlations of the set (the copula's
-normal correlation used as the draws' correlation: exact for normal draws). One
+with Cov(x) from the distributions' variances and the correlations of the set. A correlation
+is between the draws' underlying normals (a Gaussian copula); the covariance of two draws is
+E[(x_a - m_a)(x_b - m_b)] over that bivariate normal, by Gauss-Hermite quadrature: rho sigma_a
+sigma_b for two normal draws, less for others (a normal and a lognormal of sigma 1 correlate
+at rho / sqrt(e - 1) = 0.76 rho). One
 forward-mode Jacobian of n_x columns replaces a Monte Carlo run when the dispersions are small
 enough for the outcomes to respond linearly; `compare_with_montecarlo` says how well it does.
 
@@ -79,14 +82,29 @@ def _layout(mc):
         variances += [var] * size
     cov = np.diag(variances)
     index = {n: i for i, n in enumerate(names)}
+    by_name = {d.name: d.distribution for d in spec.dispersions}
     for c in spec.correlations:
         m = np.asarray(c.matrix, dtype=float)
         for a, na in enumerate(c.names):
             for b, nb in enumerate(c.names):
                 i, j = index[na], index[nb]
                 if i != j:
-                    cov[i, j] = m[a, b] * np.sqrt(variances[i] * variances[j])
+                    cov[i, j] = _copula_covariance(by_name[na], by_name[nb], m[a, b])
     return shapes, names, np.asarray(means), cov
+
+
+def _copula_covariance(dist_a, dist_b, rho: float, n: int = 64) -> float:
+    """Cov(x_a, x_b) of x = T(z) for standard normals z_a, z_b of correlation rho: a
+    tensor Gauss-Hermite rule (exact to round-off for smooth transforms: 64 x 64 nodes)."""
+    z, w = np.polynomial.hermite_e.hermegauss(n)
+    w = w / w.sum()
+    z_a, u = z[:, None], z[None, :]
+    z_b = rho * z_a + np.sqrt(max(1.0 - rho * rho, 0.0)) * u
+    x_a = np.asarray(dist_a.transform(jnp.asarray(np.broadcast_to(z_a, z_b.shape)), None))
+    x_b = np.asarray(dist_b.transform(jnp.asarray(z_b), None))
+    ww = w[:, None] * w[None, :]
+    m_a, m_b = np.sum(ww * x_a), np.sum(ww * x_b)
+    return float(np.sum(ww * (x_a - m_a) * (x_b - m_b)))
 
 
 def linearize(mc, outcomes) -> Linearization:

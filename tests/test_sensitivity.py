@@ -90,3 +90,39 @@ def test_occurrence_draws_cannot_be_linearised():
     mc = MonteCarlo(_model(), spec, t1=10.0, ts=[0.0, 10.0])
     with pytest.raises(DispersionError, match="occurrence has no derivative"):
         linearize(mc, ["t_final_s"])
+
+
+def test_input_covariance_of_correlated_non_normal_draws():
+    # Correlations are between the draws' underlying normals; the covariance of the draws
+    # themselves follows from the transforms (before: rho sigma_a sigma_b for any pair).
+    from launchjax.dispersions import LogNormal
+    from launchjax.sensitivity import _layout
+
+    rho, s_log = 0.8, 1.0
+    spec = DispersionSet(
+        [
+            Dispersion("v_up", "y0.v_i[2]", Normal(0.5)),
+            Dispersion("cd", "vehicle.aero.cd", LogNormal(s_log), mode="factor"),
+            Dispersion("mass", "vehicle.mass", Uniform(-0.2, 0.2)),
+        ],
+        [Correlation(("v_up", "cd", "mass"), ((1, rho, rho), (rho, 1, rho), (rho, rho, 1)))],
+    )
+    mc = MonteCarlo(_model(), spec, t1=10.0, ts=[0.0, 10.0])
+    spec.check(mc.model)
+    _, names, _, cov = _layout(mc)
+    i, j, k = names.index("v_up"), names.index("cd"), names.index("mass")
+    # Closed forms: Cov(s z_a, exp(s_log z_b)) = s rho s_log exp(s_log^2 / 2);
+    # Cov(s z_a, lo + (hi - lo) Phi(z_b)) = s rho (hi - lo) E[phi(z)], E[phi(z)] = 1 / (2 sqrt(pi)).
+    assert cov[i, j] == pytest.approx(0.5 * rho * s_log * np.exp(s_log**2 / 2), rel=1e-10)
+    assert cov[i, k] == pytest.approx(0.5 * rho * 0.4 / (2 * np.sqrt(np.pi)), rel=1e-10)
+    # And the lognormal-uniform pair against 400 000 draws of the copula.
+    rng = np.random.default_rng(0)
+    z = rng.standard_normal((400_000, 2))
+    z_b = z[:, 0]
+    z_c = rho * z[:, 0] + np.sqrt(1 - rho**2) * z[:, 1]
+    from scipy.special import ndtr
+
+    x_b, x_c = np.exp(s_log * z_b), -0.2 + 0.4 * ndtr(z_c)
+    sample = np.cov(x_b, x_c)[0, 1]
+    assert cov[j, k] == pytest.approx(sample, rel=0.02)
+    assert cov[j, k] == pytest.approx(cov[k, j], rel=1e-12)
