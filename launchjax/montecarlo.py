@@ -280,8 +280,8 @@ def flight_summary(
         ch, ch_cutoff, ch_end = summary_channels(traj, model)
     valid = traj.valid
     t_q, q = peak_to_end(traj.ts, ch["qbar_pa"], valid, traj.t_final, ch_end["qbar_pa"])
-    k_q = jnp.argmin(jnp.abs(traj.ts - t_q))
-    mach_q = jnp.where(t_q == traj.t_final, ch_end["mach"], ch["mach"][k_q])
+    # Mach at the refined peak time: interpolated between the output rows around it.
+    mach_q = jnp.where(t_q == traj.t_final, ch_end["mach"], jnp.interp(t_q, traj.ts, ch["mach"]))
     t_qa, qa = peak_to_end(
         traj.ts, ch["qbar_alpha_pa_rad"], valid, traj.t_final, ch_end["qbar_alpha_pa_rad"]
     )

@@ -36,8 +36,9 @@ def summarize(traj) -> dict:
     valid = np.asarray(traj.valid)
     t_q, q = (float(x) for x in traj.peak("qbar_pa"))
     t_qa, qa = (float(x) for x in traj.peak("qbar_alpha_pa_rad"))
-    k_q = int(np.argmin(np.abs(ch["time_s"] - t_q)))
-    mach_q = end["mach"] if t_q == float(traj.t_final) else ch["mach"][k_q]
+    # Mach at the refined peak time: interpolated between the output rows around it.
+    at_end = t_q == float(traj.t_final)
+    mach_q = end["mach"] if at_end else np.interp(t_q, ch["time_s"], ch["mach"])
     return {
         "status": traj.status_name(),
         "t_final_s": float(traj.t_final),

@@ -222,3 +222,4 @@ def test_the_summary_is_of_the_end_of_a_flight_that_an_event_ends():
     assert s["final"]["speed_earth_m_s"] == pytest.approx(speed, rel=1e-9)
     assert s["max_q"]["t_s"] == s["t_final_s"]
     assert s["max_q"]["qbar_pa"] == pytest.approx(s["final"]["qbar_pa"], rel=1e-12)
+    assert s["max_q"]["mach"] == pytest.approx(s["final"]["mach"], rel=1e-12)
