@@ -39,7 +39,8 @@ Flight sequence (phases), after RocketPy's rail launch:
        until the CG has travelled the rail's usable length (the forward rail button leaves
        the rail; RocketPy's `effective_1rl`)                              -> event "rail_exit"
     2  free flight under thrust, until burnout at t_b (a time event)     -> event "burnout"
-    3  coasting: no thrust, power-off drag.
+    3  coasting: no thrust, power-off drag. A motor that burns out on the rail leaves it
+       unpowered: phase 2 is skipped, and "burnout" is recorded at the rail exit.
 
 Burnout, where the drag changes curves (and a curve that does not end at 0 thrust stops), is
 a phase boundary, so it is located exactly. The knots of the thrust curve (kinks of the
@@ -324,7 +325,11 @@ class Rocket(AbstractVehicle):
         )
 
     def transition(self, phase, t, state):
-        return phase + 1, state
+        # A rocket whose motor burns out on the rail leaves it unpowered: straight to the
+        # coast (phase 3; the burn's end is a fall through zero, which, already past, would
+        # never come: the power-on drag curve and no burnout event for the whole flight).
+        burnt = (phase == 1) & (t >= self.motor.burnout_time)
+        return jnp.where(burnt, 3, phase + 1), state
 
     # --- loads -------------------------------------------------------------------------
 

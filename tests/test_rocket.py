@@ -317,6 +317,8 @@ def _fly(rocket, y0, scale):
             "apogee_h": ENV.shape.geodetic(ev["apogee"].state.r_i)[2],
             "apogee_m": ev["apogee"].state.m,
             "apogee_occurred": ev["apogee"].occurred,
+            "burnout_occurred": ev["burnout"].occurred,
+            "burnout_t": ev["burnout"].t,
         }
 
     return jax.jvp(outcomes, (scale,), (jnp.ones_like(scale),))
@@ -382,6 +384,19 @@ def test_rail_hold_until_thrust_exceeds_weight():
     assert float(out["liftoff_t"]) == pytest.approx(t_liftoff, abs=1e-9)
     np.testing.assert_array_equal(out["liftoff_r_i"], y0.r_i)  # held in place until then
     assert float(out["exit_t"]) > t_liftoff
+
+
+def test_a_motor_that_burns_out_on_the_rail_coasts_from_the_rail_exit():
+    # 1000 N s in 0.05 s: the rocket leaves the 5 m rail at ~50 m/s after its motor is out.
+    # Before, the burn phase began after its end time and never ended: no burnout, and the
+    # power-on drag curve for the whole flight.
+    rocket = _thrust_rocket(np.linspace(0.0, 0.05, 20), np.full(20, 20000.0), 3.0)
+    y0 = SITE.initial_state(ENV, rocket)
+    out, _ = _fly(rocket, y0, jnp.asarray(1.0))
+    t_b = float(rocket.motor.burnout_time)
+    assert t_b == pytest.approx(0.05) and float(out["exit_t"]) > t_b
+    assert bool(out["burnout_occurred"]) and float(out["burnout_t"]) == float(out["exit_t"])
+    assert bool(out["apogee_occurred"])
 
 
 def test_apogee_gradient_wrt_drag_scale():
