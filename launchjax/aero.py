@@ -37,6 +37,7 @@ from launchjax.numerics import (
     check_nonnegative,
     check_positive,
     check_shape,
+    clamp,
     interp1d,
     interp_table,
     safe_atan2,
@@ -339,7 +340,7 @@ def _trilinear(x, knots, tables):
     """Trilinear interpolation of tables (k, n0, n1, n2) at x = (x0, x1, x2), clamped."""
     idx, wts = [], []
     for xi, kn in zip(x, knots):
-        xc = jnp.clip(xi, kn[0], kn[-1])
+        xc = clamp(xi, kn[0], kn[-1])
         i = jnp.clip(searchsorted(kn, xc, side="right") - 1, 0, kn.shape[0] - 2)
         idx.append(i)
         wts.append((xc - kn[i]) / (kn[i + 1] - kn[i]))

@@ -24,6 +24,7 @@ __all__ = [
     "safe_sqrt",
     "safe_atan2",
     "searchsorted",
+    "clamp",
     "interp1d",
     "interp_table",
     "smooth_clip",
@@ -121,6 +122,13 @@ def searchsorted(knots: ArrayLike, x: ArrayLike, side: str = "right") -> Array:
     return jnp.minimum(block * b + within, n)
 
 
+def clamp(x: ArrayLike, lo: ArrayLike, hi: ArrayLike) -> Array:
+    """x clamped to [lo, hi] with derivative 1 on the closed interval (its ends included)
+    and 0 outside. `jnp.clip` gives 1/2 at an end: a table queried exactly at its first or
+    last knot (a mass table at the lift-off or burnout mass) had half its slope there."""
+    return jnp.where(x < lo, lo, jnp.where(x > hi, hi, x))
+
+
 def interp1d(x: ArrayLike, xp: ArrayLike, fp: ArrayLike, smoothing: float = 0.0) -> Array:
     """Linear interpolation of fp(xp) at x, clamped to the end values outside [xp0, xpN].
 
@@ -137,7 +145,7 @@ def interp1d(x: ArrayLike, xp: ArrayLike, fp: ArrayLike, smoothing: float = 0.0)
     """
     x, xp, fp = jnp.asarray(x), jnp.asarray(xp), jnp.asarray(fp)
     n = xp.shape[0]
-    xc = jnp.clip(x, xp[0], xp[-1])
+    xc = clamp(x, xp[0], xp[-1])
     idx = jnp.clip(searchsorted(xp, xc, side="right") - 1, 0, n - 2)
     x0, x1 = xp[idx], xp[idx + 1]
     w = (xc - x0) / (x1 - x0)
@@ -162,7 +170,7 @@ def interp_table(x: ArrayLike, y: ArrayLike, xp: ArrayLike, yp: ArrayLike, fp: A
     xp, yp, fp = jnp.asarray(xp), jnp.asarray(yp), jnp.asarray(fp)
 
     def locate(v, knots):
-        vc = jnp.clip(v, knots[0], knots[-1])
+        vc = clamp(v, knots[0], knots[-1])
         i = jnp.clip(searchsorted(knots, vc, side="right") - 1, 0, knots.shape[0] - 2)
         return i, (vc - knots[i]) / (knots[i + 1] - knots[i])
 

@@ -173,6 +173,10 @@ def test_tabulated_mass_properties_interpolate_and_give_exact_inertia_rate():
     # J_dot is the slope of the interval times m_dot: (90 - 40)/(400 - 200) * (-3).
     rate = props.inertia_rate(300.0, -3.0)
     np.testing.assert_allclose(np.diag(rate), [-5.0 / 200 * 3, -0.75, -0.75], rtol=1e-14)
+    # ... also exactly at the table's ends, the lift-off and burnout masses (before: half
+    # the slope there, jnp.clip's derivative at its bounds).
+    np.testing.assert_allclose(np.diag(props.inertia_rate(400.0, -3.0)), [-0.075, -0.75, -0.75])
+    np.testing.assert_allclose(np.diag(props.inertia_rate(100.0, -3.0)), [-0.15, -0.6, -0.6])
 
 
 def test_tabulated_mass_properties_reject_bad_tables():
