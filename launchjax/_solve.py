@@ -141,7 +141,13 @@ def event_conditions(events, phased: bool):
         vehicle, env, phase, t_phase, fired, constants = args
         diag = DiagnosticsView(t, y, vehicle, env, phase)
         out = [vehicle.phase_end(phase, t, y, diag, t_phase, constants)] if phased else []
-        out += [jnp.where(fired[k], 1.0, ev.condition(t, y, diag)) for k, ev in enumerate(events)]
+        # Fired events, and those that cannot happen on the pad while the vehicle is held
+        # there (`AbstractEvent.on_pad`), are a constant: no crossing within the segment.
+        held = vehicle.held(phase)
+        out += [
+            jnp.where(fired[k] | (held & (not ev.on_pad)), 1.0, ev.condition(t, y, diag))
+            for k, ev in enumerate(events)
+        ]
         return jnp.stack([jnp.asarray(v, dtype=float) for v in out])
 
     # Every condition comes from one nested jit, traced once (at its first call) and shared:

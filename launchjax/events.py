@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import abc
 from collections.abc import Callable
+from typing import ClassVar
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -29,11 +30,19 @@ __all__ = [
 
 
 class AbstractEvent(eqx.Module):
-    """A flight event: `condition(t, y, diag)` crosses zero when it happens."""
+    """A flight event: `condition(t, y, diag)` crosses zero when it happens.
+
+    `on_pad`: whether the event can happen while the vehicle is held on the pad
+    (`AbstractVehicle.held`). Those of the vehicle's motion cannot (ground impact, apogee,
+    an altitude crossing): there the held vehicle's geodetic altitude and vertical speed are
+    round-off (~1e-9 m, ~1e-14 m/s), whose sign changes fired them (a T/W < 1 Falcon 9 at
+    45 deg N "hit the ground" 0.085 s after ignition), and `simulate` disarms them while held.
+    """
 
     name: eqx.AbstractVar[str]
     terminal: eqx.AbstractVar[bool]
     direction: eqx.AbstractVar[bool | None]
+    on_pad: ClassVar[bool] = True
 
     @abc.abstractmethod
     def condition(self, t, y, diag):
@@ -42,6 +51,8 @@ class AbstractEvent(eqx.Module):
 
 class GroundImpact(AbstractEvent):
     """Geodetic altitude falls through `altitude` [m] (default 0): terminal."""
+
+    on_pad: ClassVar[bool] = False
 
     altitude: float = 0.0
     name: str = eqx.field(static=True, default="ground_impact")
@@ -55,6 +66,8 @@ class GroundImpact(AbstractEvent):
 class Apogee(AbstractEvent):
     """The geodetic altitude rate falls through zero (highest point): not terminal."""
 
+    on_pad: ClassVar[bool] = False
+
     name: str = eqx.field(static=True, default="apogee")
     terminal: bool = eqx.field(static=True, default=False)
     direction: bool | None = eqx.field(static=True, default=False)
@@ -65,6 +78,8 @@ class Apogee(AbstractEvent):
 
 class AltitudeCrossing(AbstractEvent):
     """The geodetic altitude crosses `altitude` [m] in `direction` (True: climbing)."""
+
+    on_pad: ClassVar[bool] = False
 
     altitude: float
     name: str = eqx.field(static=True)

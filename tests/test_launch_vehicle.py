@@ -770,3 +770,18 @@ def test_vehicle_file_tabulated_mass_properties():
     _stage(data)["mass"]["masses_kg"] = [200_000.0, 300_000.0, m_full]  # misses burnout mass
     with pytest.raises(ScenarioError, match=r"mass\.masses_kg must cover"):
         parse_scenario(copy.deepcopy(data))
+
+
+def test_motion_events_cannot_fire_while_the_vehicle_is_held_on_the_pad():
+    # The held vehicle's geodetic altitude and vertical speed are round-off (~1e-9 m,
+    # ~1e-14 m/s) whose sign changes fired the ground impact (ending the flight on the pad)
+    # and the apogee. Here the vehicle never lifts off: neither happens, at any latitude.
+    env = _environment(omega=WGS84_OMEGA, mu=WGS84_MU)
+    vehicle = _vehicle(thrust=1000.0)
+    events = (lj.GroundImpact(), lj.Apogee(), lj.AltitudeCrossing(0.0, "zero", direction=None))
+    for latitude in (0.0, LATITUDE, np.deg2rad(45.0), np.deg2rad(-33.3)):
+        y0 = _pad(env, vehicle, latitude)
+        traj = lj.simulate(vehicle, env, y0, t1=T1, ts=TS, events=events, tolerance=TOL)
+        assert traj.status_name() == "ok" and float(traj.t_final) == T1
+        for name in ("ground_impact", "apogee", "zero", "liftoff"):
+            assert not bool(traj.events[name].occurred), (latitude, name)
