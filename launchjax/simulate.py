@@ -103,15 +103,17 @@ class Tolerance(eqx.Module):
         return optx.rms_norm(scaled)
 
 
-def _validate(y0, t0, t1, ts, solver, dt, max_steps, events, jump_ts):
+def _validate(y0, t0, t1, ts, solver, dt, dt0, max_steps, events, jump_ts):
     check_option("solver", solver, set(SOLVERS))
     if solver in ("euler", "heun") and dt is None:
         raise ValueError(f"solver={solver!r} has no error estimate: give a fixed step dt")
     if not isinstance(max_steps, int) or max_steps < 1:
         raise ValueError(f"max_steps must be a positive int, got {max_steps!r}")
-    for name, value in (("t0", t0), ("t1", t1), ("dt", dt)):
+    for name, value in (("t0", t0), ("t1", t1), ("dt", dt), ("dt0", dt0)):
         if value is not None:
             check_finite(name, value)
+    if dt0 is not None and is_concrete(dt0) and not float(dt0) > 0:
+        raise ValueError(f"dt0 must be > 0, got {dt0}")
     if is_concrete((t0, t1)) and not float(t1) > float(t0):
         raise ValueError(f"t1 must be > t0, got t0={t0}, t1={t1}")
     if dt is not None and is_concrete(dt) and not float(dt) > 0:
@@ -122,6 +124,7 @@ def _validate(y0, t0, t1, ts, solver, dt, max_steps, events, jump_ts):
         ts_np = np.asarray(ts)
         if ts_np.ndim != 1 or ts_np.size == 0:
             raise ValueError(f"ts must be a non-empty 1-D array of times, got shape {ts_np.shape}")
+        check_finite("ts", ts_np)
         if np.any(np.diff(ts_np) < 0) or ts_np[0] < float(t0) or ts_np[-1] > float(t1):
             raise ValueError(f"ts must be non-decreasing within [t0, t1] = [{t0}, {t1}]")
     names = [e.name for e in events]
@@ -133,6 +136,8 @@ def _validate(y0, t0, t1, ts, solver, dt, max_steps, events, jump_ts):
         ("r_i", "v_i", "q_ib", "w_b", "m"), (y0.r_i, y0.v_i, y0.q_ib, y0.w_b, y0.m)
     ):
         check_finite(f"y0.{name}", leaf)
+    for path, leaf in jax.tree_util.tree_leaves_with_path(y0.extra):
+        check_finite(f"y0.extra{jax.tree_util.keystr(path)}", leaf)
 
 
 def simulate(
@@ -179,7 +184,7 @@ def simulate(
     """
     require_x64()
     events = tuple(events)
-    _validate(y0, t0, t1, ts, solver, dt, max_steps, events, jump_ts)
+    _validate(y0, t0, t1, ts, solver, dt, dt0, max_steps, events, jump_ts)
     # diffrax and the parts of the solve made of its classes are imported at the first call,
     # not with launchjax (why: `launchjax._solve`).
     import diffrax
@@ -325,7 +330,13 @@ def simulate(
     final, outs = jax.lax.scan(segment, carry0, None, length=n_segments)
     t_final, y_final, phase_final, _, fired, _, ev_t, ev_y, ph_t, ph_y, status = final
     seg_ys, seg_t0, seg_t1, seg_active, seg_phase, seg_steps = outs
-    covers = seg_active[:, None] & (seg_t0[:, None] <= ts) & (ts <= seg_t1[:, None])
+    # A segment saved its output times in [start, end] only if it took a step: one that
+    # ended where it began (no step accepted, e.g. max_steps at once) saved none.
+    covers = (
+        (seg_active & (seg_t1 > seg_t0))[:, None]
+        & (seg_t0[:, None] <= ts)
+        & (ts <= seg_t1[:, None])
+    )
     valid = jnp.any(covers, axis=0)
     pick = jnp.argmax(covers, axis=0)
     cols = jnp.arange(ts.shape[0])

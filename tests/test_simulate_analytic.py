@@ -364,7 +364,7 @@ def test_rejects_unknown_solver(pad):
         simulate(veh, env, y0, t1=1.0, solver="rk45")
 
 
-@pytest.mark.parametrize("ts", [[-0.5, 0.5], [0.0, 1.5], [0.5, 0.2]])
+@pytest.mark.parametrize("ts", [[-0.5, 0.5], [0.0, 1.5], [0.5, 0.2], [0.0, np.nan, 1.0]])
 def test_rejects_ts_outside_interval(pad, ts):
     veh, env, y0 = pad
     with pytest.raises(ValueError, match="ts"):
@@ -382,6 +382,44 @@ def test_rejects_nan_in_concrete_y0(pad, leaf):
     )
     with pytest.raises(ValueError, match=f"y0.{leaf}"):
         simulate(veh, env, bad, t1=1.0)
+
+
+@pytest.mark.parametrize("dt0", [0.0, -0.1, np.nan])
+def test_rejects_a_first_step_that_is_not_positive(pad, dt0):
+    # (Before: accepted, and the flight ended at t0 as max_steps, its t0 row "valid" inf.)
+    veh, env, y0 = pad
+    with pytest.raises(ValueError, match="dt0"):
+        simulate(veh, env, y0, t1=1.0, dt0=dt0)
+
+
+def test_rejects_nan_in_a_concrete_extra_state(pad):
+    veh, env, y0 = pad
+    bad = y0.__class__(y0.r_i, y0.v_i, y0.q_ib, y0.w_b, y0.m, {"lag": jnp.array([0.0, jnp.nan])})
+    with pytest.raises(ValueError, match=r"y0.extra\['lag'\] must be finite"):
+        simulate(veh, env, bad, t1=1.0)
+
+
+def test_a_flight_that_takes_no_step_has_no_valid_output():
+    # One step allowed, and it is rejected (dt0 far too large for the tolerance): the flight
+    # stops at t0 having saved nothing, so no row is valid (before: the t0 row, holding inf).
+    env = Environment.spherical()  # round Earth, inverse-square gravity: no exact step
+    y0 = initial_state(
+        env,
+        latitude=0.1,
+        longitude=0.2,
+        altitude=2000.0,
+        mass=1.0,
+        velocity_ned=[0.0, 150.0, -150.0],
+        body_rates=[0.5, 0.2, 0.1],
+    )
+    veh = RigidBody(1.0, [1.0, 2.0, 3.0])
+    ts = jnp.array([0.0, 30.0, 60.0])
+    traj = jax.jit(
+        lambda y: simulate(veh, env, y, t1=60.0, ts=ts, dt0=10.0, max_steps=1, events=())
+    )(y0)
+    assert traj.status_name() == "max_steps" and float(traj.t_final) == 0.0
+    assert not np.any(np.asarray(traj.valid))
+    assert np.all(np.isfinite(np.asarray(traj.ys.r_i)))
 
 
 def test_initial_state_rejects_nan_velocity():
