@@ -41,6 +41,7 @@ import numpy as np
 import optax
 
 from launchjax.dispersions import resolve
+from launchjax.numerics import safe_sqrt
 
 __all__ = [
     "Parameter",
@@ -312,7 +313,12 @@ class Tuner:
         else:  # a checkpoint per step: no recomputation in the backward pass
             adjoint = diffrax.RecursiveCheckpointAdjoint(checkpoints=self.mc.max_steps)
         summary, hist = self.mc.fly(model, adjoint=adjoint)
-        return sum(t(summary, hist) for t in self.terms)
+        loss = sum(t(summary, hist) for t in self.terms)
+        # A flight the campaign counts as failed (max_steps, lost control, over a limit, a
+        # launch vehicle's ground impact) has finite outcomes from wherever it stopped; they
+        # are not the flight's. Its loss is NaN, as an undefined outcome's (`run` stops on
+        # it; a robust batch leaves the sample out: `_loss_fn`).
+        return jnp.where(summary["status"] == 0, loss, jnp.nan)
 
     def _loss_fn(self, u, indices):
         model = self.model_at(u)
@@ -324,12 +330,25 @@ class Tuner:
             return self._flight_loss(spec.sample(model, self.mc.seed, i)[0])
 
         losses = self.mc.over_samples(one, indices)  # the campaign's batching
+        # Failed samples (NaN loss) are left out: the statistics are of the samples that
+        # flew; if none did, the loss is NaN (and `run` stops). Their derivatives are masked
+        # by the where on the loss (a failed flight's own derivatives are finite: `simulate`).
+        ok = jnp.isfinite(losses)
+        n_ok = jnp.sum(ok)
+        safe = jnp.where(ok, losses, 0.0)
+        mean = jnp.where(n_ok > 0, jnp.sum(safe) / jnp.maximum(n_ok, 1), jnp.nan)
         if self.aggregate == "mean":
-            return jnp.mean(losses)
+            return mean
         if self.aggregate == "mean_std":
-            return jnp.mean(losses) + self.k * jnp.std(losses)
+            var = jnp.sum(jnp.where(ok, (safe - mean) ** 2, 0.0)) / jnp.maximum(n_ok, 1)
+            # The spread's derivative at zero spread (every sample alike, e.g. a dispersion
+            # no sample of the batch drew) is 0, not sqrt's infinity times 0.
+            return mean + self.k * safe_sqrt(var)
+        # CVaR: the worst round(alpha n) of the batch's n samples, failed ones excluded (NaN
+        # if fewer than that many flew).
         worst = max(1, int(round(self.alpha * losses.shape[0])))
-        return jnp.mean(jax.lax.top_k(losses, worst)[0])
+        tail = jax.lax.top_k(jnp.where(ok, losses, -jnp.inf), worst)[0]
+        return jnp.where(n_ok >= worst, jnp.mean(jnp.where(jnp.isfinite(tail), tail, 0.0)), jnp.nan)
 
     def _value_and_grad(self, u, indices):
         if self.adjoint == "forward":
@@ -360,8 +379,12 @@ class Tuner:
     def run(self, steps: int = 100, optimizer=None, progress: bool = True) -> dict:
         """Minimise for `steps` optimiser steps; returns the history and the tuned values.
 
-        Returns dict: values (path -> tuned value), u (unconstrained), history (list of
-        dicts: step, loss, grad_norm, values, seconds), model (the tuned FlightModel).
+        Returns dict: values (path -> tuned value), u (unconstrained), loss, initial_loss,
+        history (list of dicts: step, loss, grad_norm, values, seconds), model (the tuned
+        FlightModel). The tuned values are those of the lowest loss met (the last iterate
+        with `resample`, whose losses are of different batches). In a robust batch, failed
+        samples (status not ok) are left out of the aggregate; a failed nominal flight, or
+        a batch of which none flew, stops the run (`TuningError`).
         """
         if not isinstance(steps, int) or steps < 1:
             raise ValueError(f"steps must be a positive integer, got {steps!r}")
@@ -408,13 +431,16 @@ class Tuner:
                     "seconds": seconds,
                 }
             )
-            if value < best[0]:
+            if value < best[0] and not self.resample:
                 best = (value, u)
             if progress:
                 print(f"tune step {step:4d}  loss {value:.6g}  |grad| {np.linalg.norm(grad):.3g}")
             u, state = update(jnp.asarray(grad), state, u)
         final = float(self._grad(u, self._indices(steps))[0])  # the compiled program
-        if final < best[0]:
+        # With a batch drawn afresh each step, losses of different steps are of different
+        # batches: the smallest is the luckiest batch, not the best parameters. The result
+        # is then the last iterate, with its loss on the next batch.
+        if final < best[0] or self.resample:
             best = (final, u)
         return {
             "values": self.values(best[1]),

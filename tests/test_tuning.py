@@ -221,3 +221,68 @@ def test_robust_tuning_shrinks_the_monte_carlo_spread_of_the_target(truth):
     assert robust["values"]["vehicle.aero.cd"] < 0.5 * TRUE_CD, robust["values"]
     assert std["robust"] < 0.5 * std["nominal"], std
     assert robust["loss"] < 0.5 * robust["initial_loss"]
+
+
+# --- failed flights, zero spread, resampled batches -----------------------------------------
+
+
+def test_a_failed_nominal_flight_stops_the_run(truth):
+    # 8 steps end the flight before its impact (status max_steps): its outcomes are finite
+    # but are not the flight's (before: the truncated flight was tuned, without a word).
+    mc = _campaign(0.45).replace(max_steps=8)
+    tuner = Tuner(mc, [Parameter("vehicle.aero.cd", "positive")], _terms(truth))
+    with pytest.raises(TuningError, match="step 0: the loss is nan"):
+        tuner.run(steps=2, progress=False)
+
+
+def test_robust_batches_leave_failed_samples_out_and_need_no_spread(truth):
+    import optax
+
+    from launchjax.dispersions import Dispersion, Normal, Occurrence
+
+    # The mass dispersion moves the range; one sample in four (about) spins at 300 rad/s and
+    # runs out of steps (status max_steps: a failed flight, with finite derivatives).
+    spec = DispersionSet(
+        [
+            Dispersion("mass", "y0.m", Normal(0.2), mode="relative"),
+            Dispersion("spin", "y0.w_b[0]", Occurrence(0.75, 0.0, 0.0, otherwise=300.0)),
+        ]
+    )
+    mc = MonteCarlo(
+        _campaign(TRUE_CD).model, spec, t1=60.0, ts=np.linspace(0, 60, 61), max_steps=512, seed=5
+    )
+    params = [Parameter("vehicle.aero.cd", "positive")]
+    terms = [Target("impact_downrange_m", truth[0], scale=100.0)]
+    idx = jnp.arange(8, dtype=jnp.uint32)
+    flown = mc.run_indices(np.arange(8))
+    ok = flown["status"] == 0
+    assert 0 < ok.sum() < 8
+    miss = ((flown["impact_downrange_m"][ok] - truth[0]) / 100.0) ** 2
+    tuners = {}
+    for aggregate, expected in (("mean", miss.mean()), ("mean_std", miss.mean() + miss.std())):
+        tuners[aggregate] = Tuner(mc, params, terms, samples=8, aggregate=aggregate)
+        value, grad = tuners[aggregate]._grad(jnp.zeros(1), idx)
+        assert float(value) == pytest.approx(float(expected), rel=1e-9), aggregate
+        assert np.all(np.isfinite(np.asarray(grad)))
+    # Every sample alike (no spread): mean + k std has a finite gradient (before: NaN).
+    same = MonteCarlo(
+        _campaign(TRUE_CD).model,
+        DispersionSet([Dispersion("none", "y0.m", Normal(0.0), mode="relative")]),
+        t1=60.0,
+        ts=np.linspace(0, 60, 61),
+        max_steps=512,
+    )
+    _, grad = Tuner(same, params, terms, samples=4, aggregate="mean_std")._grad(
+        jnp.zeros(1), idx[:4]
+    )
+    assert np.all(np.isfinite(np.asarray(grad)))
+    # A batch drawn afresh at each step: the result is the last iterate (here the start:
+    # plain SGD at rate 0) and its loss on the next batch, not the luckiest batch's loss.
+    tuner = tuners["mean"]
+    tuner.resample = True  # (the same loss program: resampling only picks the indices)
+    out = tuner.run(steps=4, optimizer=optax.sgd(0.0), progress=False)
+    assert out["values"]["vehicle.aero.cd"] == pytest.approx(TRUE_CD, rel=1e-12)
+    final = float(tuner._grad(jnp.zeros(1), tuner._indices(4))[0])
+    assert out["loss"] == pytest.approx(final, rel=1e-12)
+    losses = [h["loss"] for h in out["history"]]
+    assert len(set(losses)) > 1  # the batches differ
