@@ -138,7 +138,7 @@ def event_conditions(events, phased: bool):
     times' derivative (`simulate._at_event`)."""
 
     def values(t, y, args):
-        vehicle, env, phase, t_phase, fired, constants = args
+        vehicle, env, phase, t_phase, fired, constants, mute = args
         diag = DiagnosticsView(t, y, vehicle, env, phase)
         out = [vehicle.phase_end(phase, t, y, diag, t_phase, constants)] if phased else []
         # Fired events, and those that cannot happen on the pad while the vehicle is held
@@ -148,7 +148,13 @@ def event_conditions(events, phased: bool):
             jnp.where(fired[k] | (held & (not ev.on_pad)), 1.0, ev.condition(t, y, diag))
             for k, ev in enumerate(events)
         ]
-        return jnp.stack([jnp.asarray(v, dtype=float) for v in out])
+        # mute: the conditions left out of a segment flown again (`simulate`): constant.
+        # (mute covers the phase end and the events; without the phase end, the events.)
+        return jnp.where(
+            mute[mute.shape[0] - len(out) :],
+            1.0,
+            jnp.stack([jnp.asarray(v, dtype=float) for v in out]),
+        )
 
     # Every condition comes from one nested jit, traced once (at its first call) and shared:
     # diffrax calls each condition at the solve's start, at every step's end and in the root

@@ -42,6 +42,10 @@ Flight sequence (phases), after RocketPy's rail launch:
     3  coasting: no thrust, power-off drag. A motor that burns out on the rail leaves it
        unpowered: phase 2 is skipped, and "burnout" is recorded at the rail exit.
 
+Not modelled: a rocket that stops on the rail (its motor too weak, or burnt out before the
+exit) slides back down the rail's line past its foot (the along-rail acceleration is not
+bounded at the start of the rail), until the ground impact.
+
 Burnout, where the drag changes curves (and a curve that does not end at 0 thrust stops), is
 a phase boundary, so it is located exactly. The knots of the thrust curve (kinks of the
 vector field) are left to the error control rather than declared as jump times: a clipped step

@@ -220,18 +220,35 @@ def simulate(
     n_phases = vehicle.n_phases
     n_events = len(events)
     terminal = jnp.array([e.terminal for e in events], dtype=bool)
-    n_segments = n_phases + sum(not e.terminal for e in events)
+    # One segment per phase and non-terminal event, and one more for a retry (`segment`).
+    n_segments = n_phases + sum(not e.terminal for e in events) + 1
     conditions = solve.event_conditions(events, phased=n_phases > 1)
+    n_conditions = int(n_phases > 1) + n_events
+    # `segment`'s check of a missed crossing looks at the user events (the phase end, listed
+    # first, is the one diffrax finds: it is never missed).
+    can_miss = n_conditions >= 2 and n_events >= 1
+    user = slice(n_conditions - n_events, None)
     # Reverse mode (the checkpointed adjoint) differentiates the event times itself.
     own_event_derivative = isinstance(adjoint, diffrax.RecursiveCheckpointAdjoint)
     event = solve.diffrax_event(events, n_phases > 1, flat, conditions, own_event_derivative)
     solver_obj = SOLVERS[solver]()
     term = diffrax.ODETerm(traced_once(_FlatField(vector_field, flat)))
 
+    def oriented(values, at_start):
+        """Each event's condition turned so that the event is a fall through zero."""
+        signs = [
+            -1.0
+            if e.direction is True
+            else (1.0 if e.direction is False else jnp.sign(at_start[k]))
+            for k, e in enumerate(events)
+        ]
+        return values * jnp.stack(signs)
+
     def segment(carry, _):
-        t_start, y, phase, t_phase, fired, done, ev_t, ev_y, ph_t, ph_y, status = carry
+        t_start, y, phase, t_phase, fired, done, ev_t, ev_y, ph_t, ph_y, status, mute = carry
         t_begin = jnp.where(done, t1, t_start)
-        args = (vehicle, env, phase, t_phase, fired, constants)  # constants: before the scan
+        # constants: before the scan; mute: the conditions left out of a retry
+        args = (vehicle, env, phase, t_phase, fired, constants, mute)
         # Each solve starts at a constant time. A start time that depends on the parameters
         # (an event's) enters through the state instead: y(t_s) = y + (t_s - t) f(t, y),
         # which changes no value (t_s = t) and carries the derivative exactly. Left in the
@@ -260,10 +277,28 @@ def simulate(
         )
         t_end = sol.ts[1][0]
         y_end = flat.unflatten(sol.ys[1][0])
+        # Two conditions crossing in the solver's last step: diffrax finds the one listed
+        # first (the phase end, then the events in order), even if the other crossed earlier;
+        # the next segment would start past that one, which then never fires (a terminal
+        # ground impact flown through). Such a segment is not taken: the next one flies it
+        # again from the same start with only the conditions that crossed before its end.
+        if can_miss:
+            # (One call, of both ends: each call site is a copy of the conditions' code; the
+            # conditions' one trace, shared with diffrax's calls.)
+            both = jax.vmap(conditions, in_axes=(0, 0, None))(
+                jnp.stack([t_begin, t_end]), _stack_rows(y, y_end), args
+            )[:, user]
+            o_start, o_end = oriented(both[0], both[0]), oriented(both[1], both[0])
+            hit = jnp.stack([jnp.asarray(m) for m in sol.event_mask])
+            missed = ~mute[user] & ~hit[user] & (o_start > 0) & (o_end < 0) & jnp.any(hit)
+            missed = jnp.concatenate([jnp.zeros(n_conditions - n_events, dtype=bool), missed])
+            retry = jnp.any(missed) & ~done
+        else:
+            missed, retry = mute, jnp.asarray(False)
         if event and own_event_derivative:  # (diffrax's root find has none: `_at_event`)
             triggered = jnp.stack([jnp.asarray(m) for m in sol.event_mask])
             t_end, y_end = _at_event(t_end, y_end, args, triggered, conditions)
-        masks = [jnp.asarray(m) & ~done for m in sol.event_mask] if event else []
+        masks = [jnp.asarray(m) & ~done & ~retry for m in sol.event_mask] if event else []
         phase_ended = masks[0] if n_phases > 1 else jnp.asarray(False)
         mask = jnp.stack(masks[n_phases > 1 :]) if n_events else jnp.zeros((0,), dtype=bool)
         ev_t = jnp.where(mask, t_end, ev_t)
@@ -281,13 +316,15 @@ def simulate(
         ph_y = _where_rows(entered & ~landed, y_end, _where_rows(landed, y_next, ph_y))
         seg_status = solve.status(sol.result, _all_finite(y_end))
         ok = diffrax.is_okay(sol.result) & (seg_status != FlightStatus.nonfinite.value)
-        new_done = done | jnp.any(mask & terminal) | (t_end >= t1) | ~ok
-        status = jnp.where(done, status, seg_status)
+        new_done = done | ((jnp.any(mask & terminal) | (t_end >= t1) | ~ok) & ~retry)
+        status = jnp.where(done | retry, status, seg_status)
         ys = flat.unflatten(sol.ys[0])
-        out = (ys, t_begin, t_end, ~done, phase, sol.stats["num_steps"] * ~done)
+        taken = ~done & ~retry
+        out = (ys, t_begin, t_end, taken, phase, sol.stats["num_steps"] * ~done)
+        keep = done | retry  # (a retry starts again where this segment started)
         carry = (
-            jnp.where(done, t_start, t_end),
-            _select(done, y, y_next),
+            jnp.where(keep, t_start, t_end),
+            _select(keep, y, y_next),
             next_phase,
             jnp.where(phase_ended, t_end, t_phase),
             fired | mask,
@@ -297,6 +334,7 @@ def simulate(
             ph_t,
             ph_y,
             status,
+            jnp.where(retry, ~missed, False),
         )
         return carry, out
 
@@ -326,9 +364,13 @@ def simulate(
         jnp.where(jnp.arange(n_phases) == phase0, t0, jnp.inf),
         rows(n_phases),
         jnp.where(finite0, FlightStatus.ok.value, FlightStatus.nonfinite.value),
+        jnp.zeros((n_conditions,), dtype=bool),
     )
     final, outs = jax.lax.scan(segment, carry0, None, length=n_segments)
-    t_final, y_final, phase_final, _, fired, _, ev_t, ev_y, ph_t, ph_y, status = final
+    t_final, y_final, phase_final, _, fired, done, ev_t, ev_y, ph_t, ph_y, status, _ = final
+    # Not done after the last segment (more retries than segments): the flight stopped short
+    # of t1 without an end; reported as out of steps.
+    status = jnp.where(done, status, FlightStatus.max_steps.value)
     seg_ys, seg_t0, seg_t1, seg_active, seg_phase, seg_steps = outs
     # A segment saved its output times in [start, end] only if it took a step: one that
     # ended where it began (no step accepted, e.g. max_steps at once) saved none.
@@ -464,6 +506,11 @@ def _at_constant_start(t_start, y, args):
         return at(t_start, y, dynamic), moved
 
     return at(t_start, y, dynamic)
+
+
+def _stack_rows(a, b):
+    """Two states of one structure as one with a leading axis of 2."""
+    return jax.tree.map(lambda x, z: jnp.stack([x, z]), a, b)
 
 
 def _at_event(t, y, args, triggered, conditions):

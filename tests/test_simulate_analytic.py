@@ -29,7 +29,7 @@ from launchjax import quaternion as quat
 from launchjax.atmosphere import Vacuum
 from launchjax.dynamics import FlightState
 from launchjax.environment import Environment
-from launchjax.events import Apogee, ConditionEvent, GroundImpact
+from launchjax.events import AltitudeCrossing, Apogee, ConditionEvent, GroundImpact
 from launchjax.initial import initial_state
 from launchjax.simulate import Tolerance, simulate
 from launchjax.trajectory import FlightStatus
@@ -543,3 +543,37 @@ def test_event_conditions_are_traced_once_per_flight():
     record = traj.events["half_climb_rate"]
     assert bool(record.occurred)
     assert abs(float(record.t) - V_UP / (2.0 * G)) < 1e-9
+
+
+# --- Two events in one solver step ----------------------------------------------------------
+
+
+@pytest.mark.parametrize("order", [1, -1])
+def test_the_earlier_of_two_events_in_one_step_is_found_first(order):
+    # A drag-free drop from 100 m takes a few large steps: 80 and 60 m are passed in one of
+    # them, 20 m (a terminal impact) and 10 m in another. diffrax finds the condition listed
+    # first; before, the other one, though earlier, never fired (the terminal impact at 20 m
+    # was flown through to t1, 390 m underground, status ok).
+    env = Environment.flat(G)
+    y0 = initial_state(env, latitude=0.0, longitude=0.0, altitude=100.0, mass=1.0)
+    body = RigidBody(1.0, [1.0, 1.0, 1.0])
+
+    def fall(h):
+        return np.sqrt(2 * (100.0 - h) / G)
+
+    crossings = (
+        AltitudeCrossing(80.0, "a80", direction=False),
+        AltitudeCrossing(60.0, "a60", direction=False),
+    )
+    ends = (AltitudeCrossing(10.0, "a10", direction=False), GroundImpact(altitude=20.0))
+    events = crossings[::order] + ends[::order]
+    traj = jax.jit(
+        lambda y: simulate(body, env, y, t1=10.0, ts=jnp.linspace(0, 10, 11), events=events)
+    )(y0)
+    assert traj.status_name() == "event"
+    assert float(traj.t_final) == pytest.approx(fall(20.0), abs=1e-9)
+    for name, h in (("a80", 80.0), ("a60", 60.0), ("ground_impact", 20.0)):
+        rec = traj.events[name]
+        assert bool(rec.occurred) and float(rec.t) == pytest.approx(fall(h), abs=1e-9), name
+    assert not bool(traj.events["a10"].occurred)
+    np.testing.assert_array_equal(np.asarray(traj.valid), np.arange(11) <= 4)
