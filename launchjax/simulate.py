@@ -1,8 +1,10 @@
 """`simulate`: integrate one flight with diffrax; pure, so jit/vmap/grad compose with it.
 
-The solve is a fixed number of diffrax segments run by `lax.scan` (one per non-terminal event
-plus one): each segment integrates until any not-yet-fired event occurs or t1 is reached, the
-event's time and state are recorded, and the next segment continues from there. A terminal
+The solve is a fixed number of diffrax segments run by `lax.scan` (one per phase and
+non-terminal event, and a spare): each segment integrates until any not-yet-fired event occurs
+or t1 is reached, the event's time and state are recorded, and the next segment continues from
+there (when two conditions crossed in the segment's last step, the earlier is found by flying
+the segment again: `simulate`). A terminal
 event (or a solver failure) ends the flight; the remaining segments are empty. Output times
 `ts` are saved from whichever segment covers them; times after a terminal event are marked
 invalid in `Trajectory.valid` and hold the final state.
