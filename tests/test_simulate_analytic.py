@@ -402,17 +402,9 @@ def test_rejects_nan_in_a_concrete_extra_state(pad):
 def test_a_flight_that_takes_no_step_has_no_valid_output():
     # One step allowed, and it is rejected (dt0 far too large for the tolerance): the flight
     # stops at t0 having saved nothing, so no row is valid (before: the t0 row, holding inf).
-    env = Environment.spherical()  # round Earth, inverse-square gravity: no exact step
-    y0 = initial_state(
-        env,
-        latitude=0.1,
-        longitude=0.2,
-        altitude=2000.0,
-        mass=1.0,
-        velocity_ned=[0.0, 150.0, -150.0],
-        body_rates=[0.5, 0.2, 0.1],
-    )
-    veh = RigidBody(1.0, [1.0, 2.0, 3.0])
+    from test_montecarlo import _model  # a ballistic body with drag on a round Earth
+
+    veh, env, y0, _ = _model().build()
     ts = jnp.array([0.0, 30.0, 60.0])
     traj = jax.jit(
         lambda y: simulate(veh, env, y, t1=60.0, ts=ts, dt0=10.0, max_steps=1, events=())

@@ -52,6 +52,18 @@ def truth():
     return float(summary["impact_downrange_m"]), float(np.nanmax(np.asarray(hist["qbar_pa"])))
 
 
+def _dispersed(dispersions, **kw):
+    """The true campaign's model with `dispersions` (a `DispersionSet`)."""
+    return MonteCarlo(
+        _campaign(TRUE_CD).model,
+        dispersions,
+        t1=60.0,
+        ts=np.linspace(0, 60, 61),
+        max_steps=512,
+        **kw,
+    )
+
+
 def _terms(truth):
     downrange, _ = truth
     return [
@@ -192,13 +204,8 @@ def test_robust_tuning_shrinks_the_monte_carlo_spread_of_the_target(truth):
     from launchjax.dispersions import Dispersion, Normal
 
     target = truth[0]
-    mc = MonteCarlo(
-        _campaign(TRUE_CD).model,
-        DispersionSet([Dispersion("mass", "y0.m", Normal(0.2), mode="relative")]),
-        t1=60.0,
-        ts=np.linspace(0, 60, 61),
-        max_steps=512,
-        seed=11,
+    mc = _dispersed(
+        DispersionSet([Dispersion("mass", "y0.m", Normal(0.2), mode="relative")]), seed=11
     )
     params = [
         Parameter("vehicle.aero.cd", "positive"),
@@ -248,9 +255,7 @@ def test_robust_batches_leave_failed_samples_out_and_need_no_spread(truth):
             Dispersion("spin", "y0.w_b[0]", Occurrence(0.75, 0.0, 0.0, otherwise=300.0)),
         ]
     )
-    mc = MonteCarlo(
-        _campaign(TRUE_CD).model, spec, t1=60.0, ts=np.linspace(0, 60, 61), max_steps=512, seed=5
-    )
+    mc = _dispersed(spec, seed=5)
     params = [Parameter("vehicle.aero.cd", "positive")]
     terms = [Target("impact_downrange_m", truth[0], scale=100.0)]
     idx = jnp.arange(8, dtype=jnp.uint32)
@@ -265,13 +270,7 @@ def test_robust_batches_leave_failed_samples_out_and_need_no_spread(truth):
         assert float(value) == pytest.approx(float(expected), rel=1e-9), aggregate
         assert np.all(np.isfinite(np.asarray(grad)))
     # Every sample alike (no spread): mean + k std has a finite gradient (before: NaN).
-    same = MonteCarlo(
-        _campaign(TRUE_CD).model,
-        DispersionSet([Dispersion("none", "y0.m", Normal(0.0), mode="relative")]),
-        t1=60.0,
-        ts=np.linspace(0, 60, 61),
-        max_steps=512,
-    )
+    same = _dispersed(DispersionSet([Dispersion("none", "y0.m", Normal(0.0), mode="relative")]))
     _, grad = Tuner(same, params, terms, samples=4, aggregate="mean_std")._grad(
         jnp.zeros(1), idx[:4]
     )
