@@ -67,7 +67,7 @@ from launchjax.constants import (
     US76_R_STAR,
     US76_T0,
 )
-from launchjax.numerics import check_positive, interp1d, require_x64, searchsorted
+from launchjax.numerics import check_positive, clamp, interp1d, require_x64, searchsorted
 
 __all__ = [
     "AtmosphereState",
@@ -133,11 +133,6 @@ def _load_table() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 _ZK, _LNP, _LNRHO = _load_table()
 
 
-def _clamp(x: Array, lo: float, hi: float) -> Array:
-    """Clamp with jnp.where: gradient 1 inside [lo, hi] (ties included), 0 outside."""
-    return jnp.where(x < lo, lo, jnp.where(x > hi, hi, x))
-
-
 def _lower(z: Array) -> tuple[Array, Array, Array, Array]:
     """US76 layer model for geometric z in [-5, 86] km: (T, T_M, p, rho)."""
     h_b, l_b = jnp.asarray(_H_B), jnp.asarray(_L_B)
@@ -156,7 +151,7 @@ def _lower(z: Array) -> tuple[Array, Array, Array, Array]:
 
 def _thermosphere_temperature(z: Array) -> Array:
     """US76 kinetic temperature [K] for geometric z in [86, 1000] km."""
-    u = (_clamp(z, _Z8, _Z9) - _Z8) / _a_ELL
+    u = (clamp(z, _Z8, _Z9) - _Z8) / _a_ELL
     t_ell = _TC + _A_ELL * jnp.sqrt(1.0 - u * u)
     t_lin = _T9 + _LK9 * (z - _Z9)
     xi = (z - _Z10) * (US76_R0 + _Z10) / (US76_R0 + z)
@@ -242,7 +237,7 @@ class USStandardAtmosphere1976(AbstractAtmosphere):
 
     def __call__(self, h: ArrayLike) -> AtmosphereState:
         require_x64()
-        z = _clamp(jnp.asarray(h, dtype=float), H_MIN, H_MAX)
+        z = clamp(jnp.asarray(h, dtype=float), H_MIN, H_MAX)
         low = z < Z_86
         # Each model sees only altitudes in its range, so that neither has NaN values or
         # derivatives where the other applies (vmap turns the cond below into a select).

@@ -18,6 +18,7 @@ import numpy as np
 
 from launchjax import stats
 from launchjax.constants import WGS84_A
+from launchjax.numerics import wrap_angle
 
 __all__ = ["report", "format_report", "KEY_COLUMNS"]
 
@@ -52,11 +53,6 @@ def _ellipse_dict(e) -> dict:
     }
 
 
-def _wrap(angle):
-    """Angles [rad] wrapped to (-pi, pi]."""
-    return np.pi - np.mod(np.pi - angle, 2 * np.pi)
-
-
 def impact_offsets(table, ok) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(east [m], north [m], mask): impact points as offsets from their mean (local tangent
     plane on a sphere of the WGS 84 equatorial radius)."""
@@ -67,11 +63,11 @@ def impact_offsets(table, ok) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     mask = ok & np.isfinite(lat) & np.isfinite(lon)
     if mask.sum() < 3:
         return np.zeros(len(lat)), np.zeros(len(lat)), mask
-    # Longitudes as differences from one impact, wrapped to (-pi, pi]: impacts on both
+    # Longitudes as differences from one impact, wrapped to [-pi, pi): impacts on both
     # sides of the antimeridian (+-180 deg) are neighbours, not 2 pi apart.
     lon_ref = lon[mask][0]
-    lat0, lon0 = np.mean(lat[mask]), lon_ref + np.mean(_wrap(lon[mask] - lon_ref))
-    east = np.where(mask, WGS84_A * np.cos(lat0) * _wrap(lon - lon0), 0.0)
+    lat0, lon0 = np.mean(lat[mask]), lon_ref + np.mean(wrap_angle(lon[mask] - lon_ref))
+    east = np.where(mask, WGS84_A * np.cos(lat0) * wrap_angle(lon - lon0), 0.0)
     north = np.where(mask, WGS84_A * (lat - lat0), 0.0)
     return east, north, mask
 

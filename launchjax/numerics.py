@@ -25,6 +25,7 @@ __all__ = [
     "safe_atan2",
     "searchsorted",
     "clamp",
+    "wrap_angle",
     "interp1d",
     "interp_table",
     "smooth_clip",
@@ -127,6 +128,11 @@ def clamp(x: ArrayLike, lo: ArrayLike, hi: ArrayLike) -> Array:
     and 0 outside. `jnp.clip` gives 1/2 at an end: a table queried exactly at its first or
     last knot (a mass table at the lift-off or burnout mass) had half its slope there."""
     return jnp.where(x < lo, lo, jnp.where(x > hi, hi, x))
+
+
+def wrap_angle(x):
+    """Angles [rad] wrapped to [-pi, pi) (NumPy or JAX arrays alike)."""
+    return (x + np.pi) % (2.0 * np.pi) - np.pi
 
 
 def interp1d(x: ArrayLike, xp: ArrayLike, fp: ArrayLike, smoothing: float = 0.0) -> Array:

@@ -44,6 +44,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
+from launchjax.numerics import wrap_angle
 from launchjax.scenario import Scenario, load_scenario
 from launchjax.simulate import simulate
 
@@ -225,10 +226,6 @@ def reference_data(case_id, n: int = 301) -> dict[str, dict[str, np.ndarray]]:
 # --- comparison ----------------------------------------------------------------------------
 
 
-def _wrap(x):
-    return (x + np.pi) % (2.0 * np.pi) - np.pi
-
-
 def compare_to_family(ours: np.ndarray, refs: np.ndarray, angle: bool = False) -> dict:
     """Our time series against a family of reference series (the acceptance criterion).
 
@@ -245,14 +242,14 @@ def compare_to_family(ours: np.ndarray, refs: np.ndarray, angle: bool = False) -
     """
     if angle:
         base = refs[0]
-        refs = base + _wrap(refs - base)
-        ours = base + _wrap(ours - base)
+        refs = base + wrap_angle(refs - base)
+        ours = base + wrap_angle(ours - base)
     median = np.nanmedian(refs, axis=0)
     lo = np.nanmin(refs, axis=0) - median
     hi = np.nanmax(refs, axis=0) - median
     dev = ours - median
     if angle:
-        dev = _wrap(dev)
+        dev = wrap_angle(dev)
     spread = hi - lo
     width = spread + _REL_FLOOR * np.abs(median) + _ABS_FLOOR
     outside = np.maximum(np.maximum(dev - hi, lo - dev), 0.0)
