@@ -149,12 +149,7 @@ def event_conditions(events, phased: bool):
             for k, ev in enumerate(events)
         ]
         # mute: the conditions left out of a segment flown again (`simulate`): constant.
-        # (mute covers the phase end and the events; without the phase end, the events.)
-        return jnp.where(
-            mute[mute.shape[0] - len(out) :],
-            1.0,
-            jnp.stack([jnp.asarray(v, dtype=float) for v in out]),
-        )
+        return jnp.where(mute, 1.0, jnp.stack([jnp.asarray(v, dtype=float) for v in out]))
 
     # Every condition comes from one nested jit, traced once (at its first call) and shared:
     # diffrax calls each condition at the solve's start, at every step's end and in the root

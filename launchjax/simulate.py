@@ -296,7 +296,7 @@ def simulate(
             missed = jnp.concatenate([jnp.zeros(n_conditions - n_events, dtype=bool), missed])
             retry = jnp.any(missed) & ~done
         else:
-            missed, retry = mute, jnp.asarray(False)
+            missed, retry = jnp.zeros_like(mute), jnp.asarray(False)
         if event and own_event_derivative:  # (diffrax's root find has none: `_at_event`)
             triggered = jnp.stack([jnp.asarray(m) for m in sol.event_mask])
             t_end, y_end = _at_event(t_end, y_end, args, triggered, conditions)

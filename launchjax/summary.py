@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from launchjax.trajectory import peak_to_end
+
 __all__ = ["summarize", "format_summary"]
 
 _FINAL = (
@@ -34,8 +36,12 @@ def summarize(traj) -> dict:
     ch = {k: np.asarray(v) for k, v in traj.channels().items()}
     end = {k: np.asarray(v) for k, v in traj.end_channels().items()}
     valid = np.asarray(traj.valid)
-    t_q, q = (float(x) for x in traj.peak("qbar_pa"))
-    t_qa, qa = (float(x) for x in traj.peak("qbar_alpha_pa_rad"))
+
+    def peak(name):  # `Trajectory.peak`, on the channels computed once above
+        return (float(x) for x in peak_to_end(traj.ts, ch[name], valid, traj.t_final, end[name]))
+
+    t_q, q = peak("qbar_pa")
+    t_qa, qa = peak("qbar_alpha_pa_rad")
     # Mach at the refined peak time: interpolated between the output rows around it.
     at_end = t_q == float(traj.t_final)
     mach_q = end["mach"] if at_end else np.interp(t_q, ch["time_s"], ch["mach"])

@@ -147,10 +147,12 @@ def with_rows(ts, ys: FlightState, phases, rows) -> tuple:
 
 
 def _end_channels(traj: Trajectory) -> dict[str, Array]:
-    # The end state appended to the output grid: its downrange is from the first point. Its
-    # phase is the last row's (the rows after a terminal event hold the end state).
+    # The end state after the first output row, the one every channel but downrange ignores
+    # (downrange is from it): two rows evaluated, not the whole grid. Its phase is the last
+    # row's (the rows after a terminal event hold the end state).
+    first = jax.tree.map(lambda a: a[:1], traj.ys)
     ts, ys, phases = with_rows(
-        traj.ts, traj.ys, traj.phases, [(traj.t_final, traj.y_final, traj.phases[-1])]
+        traj.ts[:1], first, traj.phases[:1], [(traj.t_final, traj.y_final, traj.phases[-1])]
     )
     ch = channels(ts, ys, diagnostics(ts, ys, traj.vehicle, traj.env, phases), traj.env)
     return {k: v[-1] for k, v in ch.items()}
