@@ -43,6 +43,13 @@ class Table:
             raise ScenarioError(f"{self._key(key)} = {value!r} must be {bound} and <= {hi}")
         return float(value)
 
+    def integer(self, key, default=dataclasses.MISSING, *, lo=-math.inf, hi=math.inf) -> int:
+        """A whole number (a count, a seed): 2.5 is refused, not truncated; 3.0 is 3."""
+        value = self.get(key, default, lo=lo, hi=hi)
+        if value != int(value):
+            raise ScenarioError(f"{self._key(key)} = {self.data[key]!r} must be a whole number")
+        return int(value)
+
     def vector(self, key, shape, default=dataclasses.MISSING):
         self.used.add(key)
         if key not in self.data:

@@ -47,7 +47,9 @@ Local frames at (phi, lambda), seed eq. (2), rows Up, East, North::
             [-sin lambda,          cos lambda,         0      ],
             [-sin phi cos lambda, -sin phi sin lambda, cos phi]]  = R2(-phi) R3(lambda)
 
-and ``C_ne`` has rows North, East, Down (= -Up).
+and ``C_ne`` has rows North, East, Down (= -Up). The two local frames at one point differ by a
+fixed permutation, ``v_g = C_gn v_n`` with ``C_gn = [[0, 0, -1], [0, 1, 0], [1, 0, 0]]``
+(`DCM_GN`, `uen_from_ned`, `ned_from_uen`).
 """
 
 from __future__ import annotations
@@ -92,6 +94,9 @@ __all__ = [
     "dcm_eg",
     "dcm_ne",
     "dcm_en",
+    "DCM_GN",
+    "uen_from_ned",
+    "ned_from_uen",
 ]
 
 
@@ -385,3 +390,19 @@ def _ned_rows(sp, cp, sl, cl) -> Mat33:
 def dcm_en(lat: ArrayLike, lon: ArrayLike) -> Mat33:
     """C_en = C_ne^T, North-East-Down -> ECEF: v_e = C_en @ v_n."""
     return jnp.swapaxes(dcm_ne(lat, lon), -1, -2)
+
+
+# NED -> Up-East-North at the same point: Up = -Down, East = East, North = North.
+DCM_GN = np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
+
+
+def uen_from_ned(v_n: Vec3Like) -> Vec3:
+    """[Up, East, North] components of a vector given as [North, East, Down] (v_g = C_gn v_n)."""
+    v = jnp.asarray(v_n, dtype=float)
+    return jnp.stack([-v[..., 2], v[..., 1], v[..., 0]], axis=-1)
+
+
+def ned_from_uen(v_g: Vec3Like) -> Vec3:
+    """[North, East, Down] components of a vector given as [Up, East, North] (v_n = C_gn^T v_g)."""
+    v = jnp.asarray(v_g, dtype=float)
+    return jnp.stack([v[..., 2], v[..., 1], -v[..., 0]], axis=-1)

@@ -207,14 +207,14 @@ def load_campaign(config, **overrides) -> MonteCarlo:
             raise ScenarioError("montecarlo.history_channels must be a list of channel names")
         kwargs = dict(
             output_step=mc.get("output_step_s", 1.0, lo=0, strict_lo=True),
-            max_steps=int(mc.get("max_steps", 4096, lo=1)),
+            max_steps=mc.integer("max_steps", 4096, lo=1),
             tolerance=scenario.tolerance
             if "tolerance_scale" not in mc.data
             else Tolerance().scaled(mc.get("tolerance_scale", lo=0, strict_lo=True)),
-            seed=int(mc.get("seed", 0, lo=0, hi=2**32 - 1)),
+            seed=mc.integer("seed", 0, lo=0, hi=2**32 - 1),
             limits=limits,
             history_channels=channels,
-            history_samples=int(mc.get("history_samples", 0, lo=0)),
+            history_samples=mc.integer("history_samples", 0, lo=0),
             batching=mc.choice("batching", BATCHING, "map"),
             config={"name": path.stem, "sources": sources},
         )

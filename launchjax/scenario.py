@@ -12,12 +12,13 @@ Layout (every table but [vehicle] and [initial] optional)::
                   target_orbit_altitude_m (optional: cut-off at that circular orbit's energy)
     [earth]       shape = "wgs84" | "sphere" | "flat", radius_m, rotation_rate_rad_s
     [gravity]     model = "zonal" | "j2" | "point_mass" | "uniform", mu_m3_s2, radius_m,
-                  j (list, zonal), j2, g_m_s2 (uniform)
+                  j (list, zonal; required with the nesc preset), j2, g_m_s2 (uniform)
     [atmosphere]  model = "us76" | "exponential" | "vacuum", density_kg_m3, scale_height_m,
                   temperature_k
     [wind]        model = "none" | "constant" | "profile" | "linear_shear" |
                   "directional_profile", velocity_ned_m_s, altitudes_m, shear_ned_per_m (1/s),
-                  reference_altitude_m; speed_m_s, direction_from_deg (blowing from,
+                  reference_altitude_m (or velocity_uen_m_s, shear_uen_per_m: the same in
+                  Up-East-North components); speed_m_s, direction_from_deg (blowing from,
                   clockwise from north), scale (directional_profile)
     [vehicle]     mass_kg, inertia_kg_m2 ([3] or [3][3]), cg_m  (type = "launch_vehicle":
                   `vehicle_config`; type = "rocket", with a rail [launch_site]: `rocket_config`)
@@ -42,7 +43,7 @@ from collections.abc import Callable
 import equinox as eqx
 import numpy as np
 
-from launchjax import aero, atmosphere, gravity, programs, wind
+from launchjax import aero, atmosphere, frames, gravity, programs, wind
 from launchjax._toml import ScenarioError
 from launchjax._toml import Table as _Table
 from launchjax.constants import DEG, NESC_J2, NESC_MU, NESC_OMEGA, WGS84_A, WGS84_MU, WGS84_OMEGA
@@ -163,6 +164,12 @@ def _gravity(t: _Table, preset: str, flat: bool):
     mu = t.get("mu_m3_s2", NESC_MU if preset == "nesc" else WGS84_MU, lo=0, strict_lo=True)
     radius = t.get("radius_m", WGS84_A, lo=0, strict_lo=True)
     if model == "zonal":
+        if preset == "nesc" and "j" not in t.data:
+            # The check cases define mu and J2 only; WGS 84's J2..J4 would mix two models.
+            raise ScenarioError(
+                "gravity.model = 'zonal' with earth.preset = 'nesc' needs gravity.j "
+                "(the NESC preset defines J2 only: its model is 'j2')"
+            )
         j = t.vector("j", (None,), gravity.ZonalGravity.wgs84().j)
         out = gravity.ZonalGravity(mu=mu, radius=radius, j=j)
     elif model == "j2":
@@ -193,6 +200,18 @@ def _atmosphere(t: _Table):
     return out
 
 
+def _wind_vector(t: _Table, quantity: str, unit: str, shape) -> np.ndarray:
+    """`{quantity}_ned_{unit}` or `{quantity}_uen_{unit}` (exactly one), in NED components."""
+    ned, uen = f"{quantity}_ned_{unit}", f"{quantity}_uen_{unit}"
+    if ned in t.data and uen in t.data:
+        raise ScenarioError(f"{t._key(ned)} and {t._key(uen)}: give one of the two")
+    if uen in t.data:
+        return np.asarray(frames.ned_from_uen(t.vector(uen, shape)))
+    if ned not in t.data:
+        raise ScenarioError(f"{t._key(ned)} (or {uen}, Up-East-North) is required")
+    return t.vector(ned, shape)
+
+
 def _wind(t: _Table):
     model = t.choice(
         "model", {"none", "constant", "profile", "linear_shear", "directional_profile"}, "none"
@@ -200,10 +219,10 @@ def _wind(t: _Table):
     if model == "none":
         out = wind.NoWind()
     elif model == "constant":
-        out = wind.ConstantWind(t.vector("velocity_ned_m_s", (3,)))
+        out = wind.ConstantWind(_wind_vector(t, "velocity", "m_s", (3,)))
     elif model == "profile":
         h = t.vector("altitudes_m", (None,))
-        out = wind.WindProfile(h, t.vector("velocity_ned_m_s", (len(h), 3)))
+        out = wind.WindProfile(h, _wind_vector(t, "velocity", "m_s", (len(h), 3)))
     elif model == "directional_profile":
         h = t.vector("altitudes_m", (None,))
         try:
@@ -217,8 +236,8 @@ def _wind(t: _Table):
             raise ScenarioError(f"wind: {err}") from err
     else:
         out = wind.LinearShearWind(
-            t.vector("velocity_ned_m_s", (3,)),
-            t.vector("shear_ned_per_m", (3,)),
+            _wind_vector(t, "velocity", "m_s", (3,)),
+            _wind_vector(t, "shear", "per_m", (3,)),
             t.get("reference_altitude_m", 0.0),
         )
     t.done()
@@ -343,7 +362,7 @@ def parse_scenario(data: dict, name: str = "scenario") -> Scenario:
     step = sim.get("output_step_s", 0.1, lo=0, strict_lo=True)
     solver = sim.choice("solver", set(SOLVERS) - {"euler", "heun"}, "tsit5")
     tol = Tolerance().scaled(sim.get("tolerance_scale", 1.0, lo=0, strict_lo=True))
-    max_steps = int(sim.get("max_steps", 16384, lo=1))
+    max_steps = sim.integer("max_steps", 16384, lo=1)
     sim.used.add("events")
     event_names = sim.data.get("events", ["ground_impact"])
     known = {

@@ -4,6 +4,20 @@ Nothing is appended during integration: every derived channel is a pure function
 times and states (the vector field's own `evaluate`, vmapped over time), so it is exactly what
 the integrator saw. Channel names carry their unit as a suffix (`altitude_m`, `mach`,
 `qbar_pa`, `alpha_rad`, ...).
+
+Attitude is given as 3-2-1 Euler angles (yaw psi, pitch theta, roll phi; seed eqs. (6)-(8),
+`quaternion.euler321_from_quat`) of the body axes relative to two frames:
+
+- `yaw_rad`, `pitch_rad`, `roll_rad`: the local North-East-Down axes under the vehicle
+  (aerospace convention; the NESC check cases'). On the pad (`launch_site`): (A, 90 deg, 0)
+  for the launch azimuth A.
+- `yaw_site_rad`, `pitch_site_rad`, `roll_site_rad`: the launch site's Up-East-North (EG)
+  axes, fixed to the Earth at the flight's first output point (the pad, for a flight from
+  one), as C_gb = C_ge(site) C_ei(t) C_ib(t). The first rotation is about North, the second
+  about the East axis so turned, the third about the body x axis. On the pad the body x
+  axis is Up, so (0, 0, -A); an eastward ascent (A = 90 deg) pitching over in its plane has
+  yaw_site = its tilt from the vertical towards East (pitch_site = 0, roll_site = -90 deg).
+  Unlike the NED angles these do not turn with the local vertical along the flight.
 """
 
 from __future__ import annotations
@@ -16,7 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
-from launchjax import programs
+from launchjax import frames, programs
 from launchjax import quaternion as quat
 from launchjax.dynamics import Diagnostics, FlightState, diagnostics
 from launchjax.numerics import safe_atan2
@@ -167,6 +181,9 @@ def channels(ts, ys: FlightState, diag: Diagnostics, env) -> dict[str, Array]:
     c_ei = jax.vmap(env.dcm_ei)(ts)
     c_nb = diag.dcm_ne @ c_ei @ diag.dcm_ib
     psi, theta, phi = quat.euler321_from_quat(quat.quat_from_dcm(c_nb))
+    # The launch site's Up-East-North (EG) frame: fixed to the Earth at the first row.
+    c_ge0 = frames.DCM_GN @ env.shape.dcm_ne(diag.latitude[0], diag.longitude[0])
+    psi_g, theta_g, phi_g = quat.euler321_from_quat(quat.quat_from_dcm(c_ge0 @ c_ei @ diag.dcm_ib))
     air, atm = diag.air, diag.atmosphere
     out = {"time_s": ts}
     for axis, k in zip("xyz", range(3)):
@@ -187,6 +204,9 @@ def channels(ts, ys: FlightState, diag: Diagnostics, env) -> dict[str, Array]:
         "yaw_rad": psi,
         "pitch_rad": theta,
         "roll_rad": phi,
+        "yaw_site_rad": psi_g,
+        "pitch_site_rad": theta_g,
+        "roll_site_rad": phi_g,
         "p_rad_s": ys.w_b[:, 0],
         "q_rad_s": ys.w_b[:, 1],
         "r_rad_s": ys.w_b[:, 2],

@@ -15,7 +15,7 @@ made of terms on the per-flight summary and time histories:
 Every term is dimensionless: `scale` carries the outcome's unit (documented with each
 column in `montecarlo.flight_summary`; channels in `Trajectory.channels`). Terms over the
 nominal flight, or robust ones over a batch of dispersed flights (`aggregate` = "mean",
-"mean_std" (mean + k std) or "cvar" (mean of the worst alpha fraction)).
+"mean_std" (mean + k std) or "cvar" (mean of the worst ceil(alpha n) of the n samples)).
 
 `Tuner.run` minimises with any optax optimiser (default Adam with an exponentially decaying
 learning rate), records loss, gradient norm, parameters and seconds per step, and stops with
@@ -229,6 +229,36 @@ class Track:
         return self.weight * jnp.sum(err**2) / jnp.maximum(jnp.sum(ok), 1)
 
 
+def cvar_count(alpha: float, n: int) -> int:
+    """How many of n samples CVaR at level alpha averages: ceil(alpha n), at least 1."""
+    return max(1, math.ceil(alpha * n - 1e-9))
+
+
+def aggregate_losses(losses, aggregate: str, k: float = 1.0, alpha: float = 0.1) -> jax.Array:
+    """A robust batch's loss from its samples' losses (n,): "mean", "mean_std" (mean + k std)
+    or "cvar" (the mean of the worst `cvar_count(alpha, n)`).
+
+    Failed samples (NaN loss) are left out: the statistics are of the samples that flew; if
+    none did (for CVaR: fewer than its count), the loss is NaN (and `Tuner.run` stops). Their
+    derivatives are masked by the where on the loss (a failed flight's own derivatives are
+    finite: `simulate`).
+    """
+    ok = jnp.isfinite(losses)
+    n_ok = jnp.sum(ok)
+    safe = jnp.where(ok, losses, 0.0)
+    mean = jnp.where(n_ok > 0, jnp.sum(safe) / jnp.maximum(n_ok, 1), jnp.nan)
+    if aggregate == "mean":
+        return mean
+    if aggregate == "mean_std":
+        var = jnp.sum(jnp.where(ok, (safe - mean) ** 2, 0.0)) / jnp.maximum(n_ok, 1)
+        # The spread's derivative at zero spread (every sample alike, e.g. a dispersion no
+        # sample of the batch drew) is 0, not sqrt's infinity times 0.
+        return mean + k * safe_sqrt(var)
+    worst = cvar_count(alpha, losses.shape[0])
+    tail = jax.lax.top_k(jnp.where(ok, losses, -jnp.inf), worst)[0]
+    return jnp.where(n_ok >= worst, jnp.mean(jnp.where(jnp.isfinite(tail), tail, 0.0)), jnp.nan)
+
+
 # --- the tuner --------------------------------------------------------------------------
 
 
@@ -242,7 +272,8 @@ class Tuner:
         terms: the loss terms (summed).
         samples: None for the nominal flight; or a number of dispersed samples per step
             (robust tuning, sample indices `resample` per step or fixed).
-        aggregate: "mean", "mean_std" (mean + k std) or "cvar" (mean of the worst alpha).
+        aggregate: "mean", "mean_std" (mean + k std) or "cvar" (mean of the worst ceil(alpha n) of
+            the n samples).
         adjoint: "reverse" (checkpointed, a checkpoint per solver step: max_steps of them, so
             the backward pass recomputes nothing; default) or "forward".
     """
@@ -330,25 +361,7 @@ class Tuner:
             return self._flight_loss(spec.sample(model, self.mc.seed, i)[0])
 
         losses = self.mc.over_samples(one, indices)  # the campaign's batching
-        # Failed samples (NaN loss) are left out: the statistics are of the samples that
-        # flew; if none did, the loss is NaN (and `run` stops). Their derivatives are masked
-        # by the where on the loss (a failed flight's own derivatives are finite: `simulate`).
-        ok = jnp.isfinite(losses)
-        n_ok = jnp.sum(ok)
-        safe = jnp.where(ok, losses, 0.0)
-        mean = jnp.where(n_ok > 0, jnp.sum(safe) / jnp.maximum(n_ok, 1), jnp.nan)
-        if self.aggregate == "mean":
-            return mean
-        if self.aggregate == "mean_std":
-            var = jnp.sum(jnp.where(ok, (safe - mean) ** 2, 0.0)) / jnp.maximum(n_ok, 1)
-            # The spread's derivative at zero spread (every sample alike, e.g. a dispersion
-            # no sample of the batch drew) is 0, not sqrt's infinity times 0.
-            return mean + self.k * safe_sqrt(var)
-        # CVaR: the worst round(alpha n) of the batch's n samples, failed ones excluded (NaN
-        # if fewer than that many flew).
-        worst = max(1, int(round(self.alpha * losses.shape[0])))
-        tail = jax.lax.top_k(jnp.where(ok, losses, -jnp.inf), worst)[0]
-        return jnp.where(n_ok >= worst, jnp.mean(jnp.where(jnp.isfinite(tail), tail, 0.0)), jnp.nan)
+        return aggregate_losses(losses, self.aggregate, self.k, self.alpha)
 
     def _value_and_grad(self, u, indices):
         if self.adjoint == "forward":

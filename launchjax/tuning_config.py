@@ -112,9 +112,9 @@ def load_tuning(config) -> tuple[Tuner, dict]:
             t.done()
         if not params or not terms:
             raise ScenarioError("tune: give at least one [[tune.parameter]] and one [[tune.term]]")
-        steps = int(tune.get("steps", 100, lo=1))
+        steps = tune.integer("steps", 100, lo=1)
         rate = tune.get("learning_rate", 0.05, lo=0, strict_lo=True)
-        samples = int(tune.get("samples", 0, lo=0))
+        samples = tune.integer("samples", 0, lo=0)
         options = dict(
             samples=None if samples == 0 else samples,
             aggregate=tune.choice("aggregate", {"mean", "mean_std", "cvar"}, "mean"),

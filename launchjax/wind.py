@@ -2,9 +2,13 @@
 
 Convention: a wind vector is the velocity [m/s] *with which the air moves* (the direction it
 blows TO), relative to the rotating Earth, expressed in local North-East-Down (NED) axes at
-the point of interest. A wind of +10 m/s East is air moving eastward, i.e. a "west wind"
-in meteorological terms. Meteorological reports give instead the direction the wind blows
-FROM, in degrees clockwise from true north (270 deg = from the west); use
+the point of interest. Winds given in the seed's geographic Up-East-North (UEN, EG) axes are
+converted once, at construction (`ConstantWind.from_uen`, `WindProfile.from_uen`,
+`LinearShearWind.from_uen`; ``[v_U, v_E, v_N] = [-v_D, v_E, v_N]``, `frames.ned_from_uen`), and
+`AbstractWind.velocity_uen` gives any model's wind in UEN axes. A wind of +10 m/s East is air
+moving eastward, i.e. a "west wind" in meteorological terms. Meteorological reports give
+instead the direction the wind blows FROM, in degrees clockwise from true north (270 deg =
+from the west); use
 `WindProfile.from_speed_direction` to convert, where::
 
     v_N = -V cos(psi_from),   v_E = -V sin(psi_from),   v_D = 0
@@ -76,6 +80,12 @@ class AbstractWind(eqx.Module):
             [v_N, v_E, v_D], shape broadcast(h, t).shape + (3,).
         """
 
+    def velocity_uen(
+        self, h: Float[ArrayLike, "..."], t: Float[ArrayLike, "..."] = 0.0
+    ) -> Float[Array, "... 3"]:
+        """Wind velocity [m/s] in local Up-East-North axes: [v_U, v_E, v_N] = [-v_D, v_E, v_N]."""
+        return frames.uen_from_ned(self.velocity_ned(h, t))
+
     def velocity_ecef(
         self,
         lat: Float[ArrayLike, "..."],
@@ -119,6 +129,12 @@ class ConstantWind(AbstractWind):
         require_x64()
         _check_vector3("v_ned", v_ned)
         self.v_ned = jnp.asarray(v_ned, dtype=float)
+
+    @classmethod
+    def from_uen(cls, v_uen: Float[ArrayLike, "3"]) -> "ConstantWind":
+        """The wind given as [v_U, v_E, v_N] [m/s] (Up-East-North axes), shape (3,)."""
+        _check_vector3("v_uen", v_uen)
+        return cls(frames.ned_from_uen(v_uen))
 
     def velocity_ned(self, h, t=0.0):
         return jnp.broadcast_to(self.v_ned, _query_shape(h, t) + (3,))
@@ -170,6 +186,25 @@ class WindProfile(AbstractWind):
         self.altitudes = jnp.asarray(altitudes, dtype=float)
         self.v_ned = jnp.asarray(v_ned, dtype=float)
         self.smoothing = float(smoothing)
+
+    @classmethod
+    def from_uen(
+        cls,
+        altitudes: Float[ArrayLike, " n"],
+        v_uen: Float[ArrayLike, "n 3"],
+        smoothing: float = 0.0,
+    ) -> "WindProfile":
+        """The profile given as [v_U, v_E, v_N] [m/s] (Up-East-North axes) at each altitude.
+
+        Args:
+            altitudes, smoothing: as in `WindProfile`.
+            v_uen: wind at each altitude, shape (n, 3).
+        """
+        n = np.shape(altitudes)[0] if np.ndim(altitudes) == 1 else None
+        if n is None or np.shape(v_uen) != (n, 3):
+            raise ValueError(f"v_uen must have shape ({n}, 3), got shape {np.shape(v_uen)}")
+        check_finite("v_uen", v_uen)
+        return cls(altitudes, frames.ned_from_uen(v_uen), smoothing)
 
     @classmethod
     def from_speed_direction(
@@ -251,6 +286,19 @@ class LinearShearWind(AbstractWind):
         self.v_ned_ref = jnp.asarray(v_ned_ref, dtype=float)
         self.shear_ned_per_m = jnp.asarray(shear_ned_per_m, dtype=float)
         self.h_ref = jnp.asarray(h_ref, dtype=float)
+
+    @classmethod
+    def from_uen(
+        cls,
+        v_uen_ref: Float[ArrayLike, "3"],
+        shear_uen_per_m: Float[ArrayLike, "3"],
+        h_ref: Float[ArrayLike, ""] = 0.0,
+    ) -> "LinearShearWind":
+        """The shear given in Up-East-North axes: [v_U, v_E, v_N] [m/s] at h_ref and its
+        derivative along altitude [(m/s)/m], both shape (3,)."""
+        _check_vector3("v_uen_ref", v_uen_ref)
+        _check_vector3("shear_uen_per_m", shear_uen_per_m)
+        return cls(frames.ned_from_uen(v_uen_ref), frames.ned_from_uen(shear_uen_per_m), h_ref)
 
     def velocity_ned(self, h, t=0.0):
         dh = jnp.asarray(h, dtype=float) - self.h_ref

@@ -14,7 +14,7 @@ import pytest
 
 import launchjax  # noqa: F401  (turns on float64)
 from launchjax.constants import WGS84_A, WGS84_MU, WGS84_OMEGA
-from launchjax.dynamics import QUATERNION_GAIN, FlightState, evaluate
+from launchjax.dynamics import QUATERNION_GAIN, FlightState, diagnostics, evaluate
 from launchjax.environment import Environment
 from launchjax.initial import initial_state
 from launchjax.massprops import AbstractMassProperties, LinearMassProperties
@@ -378,3 +378,51 @@ def test_initial_state_bad_inputs(kw, name):
     args.update(kw)
     with pytest.raises(ValueError, match=rf"^{name}\b"):
         initial_state(WGS84_ENV, **args)
+
+
+def test_euler_angles_relative_to_the_launch_site_frame():
+    """The `*_site_rad` channels: 3-2-1 angles of C_gb = C_ge(site) C_ei(t) C_ib, the site's
+    Up-East-North frame fixed to the Earth at the first row; against scipy's decomposition of
+    the matrix built here from seed eq. (2) and the NED angles."""
+    from scipy.spatial.transform import Rotation
+
+    from launchjax.launch_site import LaunchSite
+    from launchjax.trajectory import channels
+
+    lat0, lon0, azimuth = np.deg2rad(28.5), np.deg2rad(-80.6), np.deg2rad(72.0)
+    site = LaunchSite(lat0, lon0, 3.0, azimuth)
+    body = RigidBody(2e4, [1.0, 2.0, 3.0])
+    lat2, lon2 = np.deg2rad(29.1), np.deg2rad(-79.2)
+    euler2 = np.deg2rad([80.0, 35.0, -12.0])
+    ts = np.array([0.0, 5000.0, 300.0])
+    rows = [
+        site.initial_state(WGS84_ENV, body, ts[0]),
+        site.initial_state(WGS84_ENV, body, ts[1]),  # the Earth turned 21 deg: same angles
+        initial_state_jit(
+            WGS84_ENV, latitude=lat2, longitude=lon2, altitude=4e4, mass=2e4,
+            euler_ned=euler2, t0=ts[2],
+        ),
+    ]  # fmt: skip
+    ys = jax.tree.map(lambda *a: jnp.stack(a), *rows)
+    ts = jnp.asarray(ts)
+    ch = jax.jit(lambda ts, ys: channels(ts, ys, diagnostics(ts, ys, body, WGS84_ENV), WGS84_ENV))(
+        ts, ys
+    )
+    got = np.stack([ch[f"{k}_site_rad"] for k in ("yaw", "pitch", "roll")], axis=-1)
+
+    def c_ge(lat, lon):  # seed eq. (2): rows Up, East, North
+        sp, cp, sl, cl = np.sin(lat), np.cos(lat), np.sin(lon), np.cos(lon)
+        return np.array([[cp * cl, cp * sl, sp], [-sl, cl, 0.0], [-sp * cl, -sp * sl, cp]])
+
+    c_gn = np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])  # Up = -Down
+    c_ne2 = c_gn.T @ c_ge(lat2, lon2)
+    c_nb2 = Rotation.from_euler("ZYX", euler2).as_matrix()
+    c_gb2 = c_ge(lat0, lon0) @ c_ne2.T @ c_nb2
+    want2 = Rotation.from_matrix(c_gb2).as_euler("ZYX")
+    np.testing.assert_allclose(got[:2], [[0.0, 0.0, -azimuth]] * 2, atol=1e-12)
+    np.testing.assert_allclose(got[2], want2, atol=1e-12)
+    # The NED angles of the same rows: the pad's (A, 90 deg, 0) is gimbal lock, so only pitch.
+    np.testing.assert_allclose(ch["pitch_rad"][:2], np.pi / 2, atol=1e-7)
+    np.testing.assert_allclose(
+        [ch["yaw_rad"][2], ch["pitch_rad"][2], ch["roll_rad"][2]], euler2, atol=1e-12
+    )

@@ -322,3 +322,13 @@ def test_geodetic_ned_gradients_finite_on_the_axis_and_equal_elsewhere():
     )
     for axis in ([0.0, 0.0, float(F.WGS84.b)], [0.0, 0.0, 0.0]):
         assert np.all(np.isfinite(jax.grad(c_ne_sum)(jnp.array(axis), direct)))
+
+
+def test_up_east_north_and_ned_components():
+    """v_g = C_gn v_n at one point: C_ge (seed eq. 2) against C_ne, and the two conversions."""
+    lat, lon = np.deg2rad(-41.3), np.deg2rad(174.8)
+    c_gn = np.asarray(F.dcm_ge(lat, lon)) @ np.asarray(F.dcm_en(lat, lon))
+    np.testing.assert_allclose(c_gn, F.DCM_GN, atol=1e-15)
+    v = np.random.default_rng(3).normal(size=(5, 3))
+    np.testing.assert_allclose(F.uen_from_ned(v), v @ F.DCM_GN.T, rtol=1e-15)
+    np.testing.assert_array_equal(F.ned_from_uen(F.uen_from_ned(v)), v)

@@ -96,6 +96,7 @@ def _campaign(tmp_path, extra: str) -> str:
             r"unknown key\(s\) dispersion\[0\].sigmaa",
         ),
         ("[montecarlo]\nmax_steps = 0\n", "montecarlo.max_steps = 0 must be >= 1"),
+        ("[montecarlo]\nseed = 2.5\n", "montecarlo.seed = 2.5 must be a whole number"),
         (
             '[montecarlo]\nbatching = "pmap"\n',
             r"montecarlo.batching = 'pmap' must be one of \['map', 'vmap'\]",

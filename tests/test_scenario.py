@@ -118,6 +118,16 @@ ERRORS = {
         "uniform",
         ["gravity.model = 'uniform'", "earth.shape = 'flat'"],
     ),
+    "NESC preset with WGS 84's zonal terms": (
+        "gravity.model",
+        "zonal",
+        ["gravity.model = 'zonal'", "earth.preset = 'nesc'", "gravity.j"],
+    ),
+    "fractional count": (
+        "simulation.max_steps",
+        100.5,
+        ["simulation.max_steps", "100.5", "whole number"],
+    ),
     "bad event": (
         "simulation.events",
         ["landing"],
@@ -134,6 +144,34 @@ def test_error_names_key_value_and_what_is_allowed(kind):
     message = str(err.value)
     for needle in needles:
         assert needle in message, f"{needle!r} not in {message!r}"
+
+
+def test_wind_in_up_east_north_components_is_the_same_wind():
+    from launchjax import wind
+
+    for model, ned, uen, extra in (
+        ("constant", [3.0, -4.0, -1.5], [1.5, -4.0, 3.0], {}),
+        ("profile", [[3.0, 0.0, 0.0], [0.0, 2.0, 1.0]], [[0.0, 0.0, 3.0], [-1.0, 2.0, 0.0]],
+         {"altitudes_m": [0.0, 1e4]}),
+        ("linear_shear", [3.0, -4.0, -1.5], [1.5, -4.0, 3.0],
+         {"shear_uen_per_m": [0.0, 1e-3, 2e-3], "reference_altitude_m": 100.0}),
+    ):  # fmt: skip
+        table = {"model": model, "velocity_uen_m_s": uen} | extra
+        got = parse_scenario(_set("wind", table)).env.wind
+        want_table = {"model": model, "velocity_ned_m_s": ned} | extra
+        if model == "linear_shear":
+            want_table = want_table | {"shear_ned_per_m": [2e-3, 1e-3, 0.0]}
+            del want_table["shear_uen_per_m"]
+        want = parse_scenario(_set("wind", want_table)).env.wind
+        assert type(got) is type(want)
+        for h in (0.0, 2.5e3, 2e4):
+            np.testing.assert_allclose(got.velocity_ned(h), want.velocity_ned(h), rtol=1e-15)
+        assert isinstance(got, wind.AbstractWind)
+    both = {"model": "constant", "velocity_uen_m_s": [0.0] * 3, "velocity_ned_m_s": [0.0] * 3}
+    with pytest.raises(ScenarioError, match="wind.velocity_ned_m_s and wind.velocity_uen_m_s"):
+        parse_scenario(_set("wind", both))
+    with pytest.raises(ScenarioError, match="wind.velocity_ned_m_s .or velocity_uen_m_s"):
+        parse_scenario(_set("wind", {"model": "constant"}))
 
 
 def test_base_scenario_is_valid():

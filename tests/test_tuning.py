@@ -285,3 +285,25 @@ def test_robust_batches_leave_failed_samples_out_and_need_no_spread(truth):
     assert out["loss"] == pytest.approx(final, rel=1e-12)
     losses = [h["loss"] for h in out["history"]]
     assert len(set(losses)) > 1  # the batches differ
+
+
+def test_robust_aggregates_of_a_batch_with_failed_samples():
+    """mean, mean + k std and CVaR over the samples that flew (NaN: failed), against numpy."""
+    from launchjax.tuning import aggregate_losses, cvar_count
+
+    # CVaR's count is ceil(alpha n): at least the alpha fraction (round() gave 2 of 10 at
+    # alpha = 0.25), and 0.1 * 30 = 3.0000000000000004 is 3.
+    counts = [cvar_count(a, n) for a, n in ((0.25, 10), (0.1, 30), (0.3, 8), (1e-3, 8))]
+    assert counts == [3, 3, 3, 1]
+    losses = np.array([4.0, np.nan, 1.0, 9.0, 2.0, np.nan, 7.0, 3.0])
+    flew = losses[np.isfinite(losses)]
+    agg = jax.jit(aggregate_losses, static_argnames=("aggregate", "k", "alpha"))
+    assert float(agg(losses, "mean")) == pytest.approx(flew.mean(), rel=1e-15)
+    assert float(agg(losses, "mean_std", k=2.0)) == pytest.approx(
+        flew.mean() + 2.0 * flew.std(), rel=1e-14
+    )
+    assert float(agg(losses, "cvar", alpha=0.3)) == pytest.approx(np.mean([9.0, 7.0, 4.0]))
+    # More failed samples than the tail's count allows: NaN, and so the run stops.
+    assert np.isnan(agg(np.array([1.0, np.nan, np.nan, np.nan]), "cvar", alpha=0.5))
+    grad = jax.grad(lambda x: aggregate_losses(x, "cvar", alpha=0.3))(jnp.asarray(losses))
+    np.testing.assert_array_equal(grad, np.where(np.isin(losses, [9.0, 7.0, 4.0]), 1 / 3, 0.0))

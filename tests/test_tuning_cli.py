@@ -66,6 +66,7 @@ def test_tune_writes_parameters_that_run_flies(tmp_path, capsys):
         (('outcome = "final_altitude_m"', "outcome = 3"), "outcome must be a string"),
         (('path = "vehicle.aero.cd"', 'path = "vehicle.aero.cx"'), "has no field 'cx'"),
         (("steps = 40", "steps = 0"), "tune.steps = 0"),
+        (("steps = 40", "steps = 40.5"), "tune.steps = 40.5 must be a whole number"),
         (("scale = 10.0", "scale = -1.0"), "scale = -1.0"),
     ],
 )

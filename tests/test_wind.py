@@ -86,6 +86,26 @@ def test_linear_shear_wind():
     assert w.velocity_ned(jnp.ones(4), jnp.ones((3, 1))).shape == (3, 4, 3)
 
 
+def test_winds_given_in_up_east_north_components():
+    # [v_U, v_E, v_N] = [-v_D, v_E, v_N]; checked against the local axes' ECEF directions.
+    lat, lon = np.deg2rad(-5.2), np.deg2rad(52.8)
+    v_uen = np.array([1.5, -4.0, 3.0])
+    w = ConstantWind.from_uen(v_uen)
+    np.testing.assert_array_equal(w.v_ned, [3.0, -4.0, -1.5])
+    np.testing.assert_array_equal(w.velocity_uen(7e3), v_uen)
+    sp, cp, sl, cl = np.sin(lat), np.cos(lat), np.sin(lon), np.cos(lon)
+    up, east, north = [cp * cl, cp * sl, sp], [-sl, cl, 0.0], [-sp * cl, -sp * sl, cp]
+    v_e = np.asarray(w.velocity_ecef(lat, lon, 0.0))
+    np.testing.assert_allclose([v_e @ up, v_e @ east, v_e @ north], v_uen, rtol=1e-14)
+    table = np.array([[0.0, 1.0, 2.0], [-1.0, 5.0, -3.0]])
+    p = WindProfile.from_uen(ALT[:2], table)
+    np.testing.assert_array_equal(p.velocity_uen(ALT[1]), table[1])
+    np.testing.assert_allclose(p.velocity_uen(0.5 * (ALT[0] + ALT[1])), table.mean(axis=0))
+    s = LinearShearWind.from_uen([2.0, 0.0, 1.0], [1e-3, 0.0, -1e-2], h_ref=100.0)
+    np.testing.assert_allclose(s.velocity_uen(1100.0), [3.0, 0.0, -9.0])
+    np.testing.assert_allclose(s.velocity_ned(1100.0), [-9.0, 0.0, -3.0])
+
+
 def test_ecef_rotation_at_lat_lon_zero():
     # At lat = lon = 0: North = ECEF +z, East = +y, Down = -x.
     for v_ned, want in (
@@ -162,6 +182,13 @@ def test_jit_vmap_grad():
         (lambda: LinearShearWind([1.0, 2.0, 0.0], [0.0, 0.0]), "shear_ned_per_m"),
         (lambda: LinearShearWind([1.0, 2.0, 0.0], [0.0, 0.0, 0.0], [0.0, 1.0]), "h_ref"),
         (lambda: LinearShearWind([1.0, 2.0, 0.0], [0.0, 0.0, 0.0], np.nan), "h_ref"),
+        (lambda: ConstantWind.from_uen([1.0, 2.0]), "v_uen"),
+        (lambda: ConstantWind.from_uen([1.0, np.inf, 2.0]), "v_uen"),
+        (lambda: WindProfile.from_uen([0.0, 1e3], np.zeros((3, 3))), "v_uen"),
+        (lambda: WindProfile.from_uen([0.0, 1e3], np.full((2, 3), np.nan)), "v_uen"),
+        (lambda: WindProfile.from_uen([1e3, 0.0], np.zeros((2, 3))), "altitudes"),
+        (lambda: LinearShearWind.from_uen([1.0, 2.0], [0.0, 0.0, 0.0]), "v_uen_ref"),
+        (lambda: LinearShearWind.from_uen([1.0, 2.0, 0.0], [0.0, np.nan, 0.0]), "shear_uen_per_m"),
     ],
 )
 def test_bad_input_raises_naming_field(make, field):
