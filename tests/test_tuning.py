@@ -263,21 +263,14 @@ def test_robust_batches_leave_failed_samples_out_and_need_no_spread(truth):
     ok = flown["status"] == 0
     assert 0 < ok.sum() < 8
     miss = ((flown["impact_downrange_m"][ok] - truth[0]) / 100.0) ** 2
-    tuners = {}
-    for aggregate, expected in (("mean", miss.mean()), ("mean_std", miss.mean() + miss.std())):
-        tuners[aggregate] = Tuner(mc, params, terms, samples=8, aggregate=aggregate)
-        value, grad = tuners[aggregate]._grad(jnp.zeros(1), idx)
-        assert float(value) == pytest.approx(float(expected), rel=1e-9), aggregate
-        assert np.all(np.isfinite(np.asarray(grad)))
-    # Every sample alike (no spread): mean + k std has a finite gradient (before: NaN).
-    same = _dispersed(DispersionSet([Dispersion("none", "y0.m", Normal(0.0), mode="relative")]))
-    _, grad = Tuner(same, params, terms, samples=4, aggregate="mean_std")._grad(
-        jnp.zeros(1), idx[:4]
-    )
+    # (The other aggregates' masks, and mean + k std at zero spread, are checked on given
+    # losses: `test_robust_aggregates_of_a_batch_with_failed_samples`.)
+    tuner = Tuner(mc, params, terms, samples=8, aggregate="mean")
+    value, grad = tuner._grad(jnp.zeros(1), idx)
+    assert float(value) == pytest.approx(float(miss.mean()), rel=1e-9)
     assert np.all(np.isfinite(np.asarray(grad)))
     # A batch drawn afresh at each step: the result is the last iterate (here the start:
     # plain SGD at rate 0) and its loss on the next batch, not the luckiest batch's loss.
-    tuner = tuners["mean"]
     tuner.resample = True  # (the same loss program: resampling only picks the indices)
     out = tuner.run(steps=4, optimizer=optax.sgd(0.0), progress=False)
     assert out["values"]["vehicle.aero.cd"] == pytest.approx(TRUE_CD, rel=1e-12)
@@ -305,5 +298,14 @@ def test_robust_aggregates_of_a_batch_with_failed_samples():
     assert float(agg(losses, "cvar", alpha=0.3)) == pytest.approx(np.mean([9.0, 7.0, 4.0]))
     # More failed samples than the tail's count allows: NaN, and so the run stops.
     assert np.isnan(agg(np.array([1.0, np.nan, np.nan, np.nan]), "cvar", alpha=0.5))
+    # The derivatives: none through a failed sample, and mean + k std's finite at zero spread
+    # (every sample alike; sqrt's is infinite there).
     grad = jax.grad(lambda x: aggregate_losses(x, "cvar", alpha=0.3))(jnp.asarray(losses))
     np.testing.assert_array_equal(grad, np.where(np.isin(losses, [9.0, 7.0, 4.0]), 1 / 3, 0.0))
+    grad = jax.grad(lambda x: aggregate_losses(x, "mean_std", k=2.0))(jnp.asarray(losses))
+    want = (1 + 2.0 * (flew - flew.mean()) / flew.std()) / flew.size
+    np.testing.assert_allclose(grad[np.isfinite(losses)], want, rtol=1e-12)
+    assert np.all(grad[~np.isfinite(losses)] == 0.0)
+    same = jnp.array([2.0, 2.0, np.nan, 2.0])
+    grad = jax.grad(lambda x: aggregate_losses(x, "mean_std", k=1.0))(same)
+    np.testing.assert_array_equal(grad, [1 / 3, 1 / 3, 0.0, 1 / 3])
