@@ -1,7 +1,8 @@
 """Attitude control through thrust-vector control: a PD law on the quaternion error.
 
-With q the vehicle's attitude and q_c the guidance's, the error rotation vector e (body axes)
-is that of q_c* (x) q (shortest path; `quat_error`, computed from the two attitude matrices by
+With q the vehicle's attitude and q_c the guidance's, the error e (body axes) is twice the
+vector part of q_c* (x) q, 2 sin(theta / 2) n for the shortest rotation by theta about n (the
+rotation vector to first order; `quat_error`, computed from the two attitude matrices by
 `quaternion.dcm_error`), and the rate error is w_b - w_ref, w_ref = C_bi omega_E
 (the rate of a frame fixed to the rotating Earth, so that the vehicle on the pad has none).
 The commanded moment is inertia-scaled, so the gains read as a natural frequency and damping:
@@ -12,7 +13,9 @@ with omega_n [rad/s] and zeta [-] scheduled over time or dynamic pressure (linea
 separate pitch/yaw and roll channels). Pitch and yaw are allocated to the gimbal through the
 TVC geometry (`tvc`): with lever r = r_gimbal - r_cg = (-l, 0, 0) and thrust T,
 M = (0, l T u_z, -l T u_y), so u_z = M_y / (l T), u_y = -M_z / (l T), exactly while
-|(u_y, u_z)| <= sin(delta_max) (the authority), limited smoothly beyond; the roll channel
+|(u_y, u_z)| <= sin(delta_max) (the authority), limited smoothly beyond. The gimbal actuator
+then delivers the command unchanged up to 0.8 delta_max (`tvc.GimbalActuator`: its cone
+limit is smooth from there to delta_max) after its lag; the roll channel
 commands the roll moment directly (seed 001's spin moment).
 
 Structure (which variable schedules the gains) is static; all numbers are PyTree leaves.
@@ -112,7 +115,9 @@ class AttitudeController(AbstractGimbalCommand):
         self.omega_e = jnp.asarray(omega_e, dtype=float)
 
     def attitude_error(self, t, state, cond) -> Float[Array, "3"]:
-        """Rotation vector [rad], body axes, from the commanded to the actual attitude."""
+        """Attitude error e = 2 sin(theta / 2) n [rad], body axes, of the rotation (angle
+        theta about n) from the commanded to the actual attitude: the rotation vector theta n
+        to first order (0.90 of it at 90 deg; `quaternion.dcm_error`)."""
         return quat.dcm_error(self.guidance.dcm(t, state, cond), cond.dcm_ib)
 
     def moment(self, t, state, cond, inertia_b) -> Float[Array, "3"]:

@@ -29,6 +29,7 @@ __all__ = [
     "interp1d",
     "interp_table",
     "smooth_clip",
+    "knee_clip",
     "smooth_max",
     "require_x64",
     "is_concrete",
@@ -67,7 +68,9 @@ def safe_normalize(x: ArrayLike, axis: int = -1) -> Array:
 def safe_atan2(y: ArrayLike, x: ArrayLike) -> Array:
     """atan2(y, x) with value 0 and zero gradient at the origin (y = x = 0)."""
     y, x = jnp.asarray(y), jnp.asarray(x)
-    ok = (x != 0) | (y != 0)
+    # (The squares, not the values: atan2's derivative x / (x^2 + y^2) is 0/0 where they
+    # underflow, below ~1e-154.)
+    ok = x * x + y * y > 0
     return jnp.where(ok, jnp.arctan2(jnp.where(ok, y, 0.0), jnp.where(ok, x, 1.0)), 0.0)
 
 
@@ -194,6 +197,23 @@ def smooth_clip(x: ArrayLike, limit: ArrayLike) -> Array:
     """Smooth saturation limit * tanh(x / limit): slope 1 at 0, |result| < limit, C-infinity."""
     x, limit = jnp.asarray(x), jnp.asarray(limit)
     return limit * jnp.tanh(x / limit)
+
+
+def knee_clip(x: ArrayLike, limit: ArrayLike, knee: float = 0.8) -> Array:
+    """Saturation that is exact inside the limit's knee and smooth beyond it.
+
+    x itself while |x| <= knee limit; beyond, sign(x) (k + w tanh((|x| - k) / w)) with
+    k = knee limit and w = limit - k: slope 1 and zero curvature at the knee (C2), |result|
+    < limit, reaching limit - 0.048 limit at |x| = limit (knee 0.8). A limiter whose commands
+    inside the knee pass unchanged, as a hard limit's do, with a smooth approach to it (a
+    hard clip's kink would cost the solver steps and its derivative there is undefined).
+    """
+    x, limit = jnp.asarray(x), jnp.asarray(limit)
+    k = knee * limit
+    w = limit - k
+    size = jnp.abs(x)
+    beyond = jnp.sign(x) * (k + w * jnp.tanh((size - k) / w))
+    return jnp.where(size <= k, x, beyond)
 
 
 def smooth_max(x: ArrayLike, sharpness: float, axis: int = -1) -> Array:

@@ -17,9 +17,12 @@ gimbal a distance l aft of the CG, M = (0, l T u_z, -l T u_y): positive pitch (u
 pushes the tail towards +z and gives a positive (nose-up) pitching moment, positive yaw
 (u_y > 0) a negative yawing moment.
 
-Actuator (per axis): first-order lag with time constant tau and rate limit, applied smoothly
-so it can be differentiated:  x' = rate_max tanh((sat(cmd) - x) / (tau rate_max)), where the
-command is limited to the cone |(pitch, yaw)| <= delta_max by a smooth radial saturation.
+Actuator (per axis): first-order lag with time constant tau and rate limit,
+x' = clip((lim(cmd) - x) / tau, rate_max), where the command is limited to the cone
+|(pitch, yaw)| <= delta_max radially, lim(c) = clip(|c|, delta_max) c / |c|. Both limits are
+`numerics.knee_clip`: exact (a linear lag, the command unchanged) up to 0.8 of the limit and
+smooth (C2) beyond it, so that the flight can be differentiated and the solver's steps are not
+cut at a kink; at the limit itself the output is 0.952 of it.
 A `LaunchVehicle` moves its stages' actuators only while they burn, and holds them otherwise
 (`launchjax.launch_vehicle`).
 """
@@ -30,6 +33,7 @@ import abc
 
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from launchjax.numerics import (
@@ -37,10 +41,11 @@ from launchjax.numerics import (
     check_knots,
     check_positive,
     interp1d,
+    is_concrete,
+    knee_clip,
     safe_atan2,
     safe_norm,
     safe_sqrt,
-    smooth_clip,
 )
 
 __all__ = [
@@ -103,21 +108,26 @@ class GimbalActuator(eqx.Module):
             ("rate_max", rate_max),
         ):
             check_positive(name, value)
+        if is_concrete(delta_max) and np.any(np.asarray(delta_max) >= 0.5 * np.pi):
+            # (pitch, yaw) describes deflections below 90 deg only: u ~ [1, tan yaw, tan pitch].
+            raise ValueError(f"delta_max must be below pi/2 rad (90 deg), got {delta_max!r}")
         self.delta_max = jnp.asarray(delta_max, dtype=float)
         self.time_constant = jnp.asarray(time_constant, dtype=float)
         self.rate_max = jnp.asarray(rate_max, dtype=float)
 
     def limit(self, command: Float[Array, "2"]) -> Array:
-        """Smooth radial saturation of a (pitch, yaw) command to the cone delta_max."""
+        """Radial saturation of a (pitch, yaw) command to the cone delta_max: unchanged up to
+        0.8 delta_max, smooth beyond (`numerics.knee_clip`)."""
         size = safe_norm(command)
         safe = jnp.where(size > 0, size, 1.0)
-        scale = jnp.where(size > 0, smooth_clip(size, self.delta_max) / safe, 1.0)
+        scale = jnp.where(size > 0, knee_clip(size, self.delta_max) / safe, 1.0)
         return command * scale
 
     def rate(self, position: Float[Array, "2"], command: Float[Array, "2"]) -> Array:
-        """Actuator state derivative [rad/s] towards the limited command."""
+        """Actuator state derivative [rad/s] towards the limited command: the lag
+        (target - x) / tau, limited per axis to rate_max (`numerics.knee_clip`)."""
         error = self.limit(command) - position
-        return smooth_clip(error / self.time_constant, self.rate_max)
+        return knee_clip(error / self.time_constant, self.rate_max)
 
 
 class TVCInfo(eqx.Module):

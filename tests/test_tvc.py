@@ -4,10 +4,10 @@ open-loop commands, and the sign of the thrust moment.
 References are closed forms:
 - u_thrust_b = [cos d, sin d cos k, sin d sin k] (DESIGN.md section 2), and the pitch/yaw
   pair defined by the thrust line's slopes, u ~ [1, tan(yaw), tan(pitch)];
-- the actuator law x' = r tanh((sat(c) - x) / (tau r)), sat(c) = c_max tanh(|c| / c_max) c/|c|,
-  whose step response has the exact solution sinh(e / (tau r)) = sinh(e0 / (tau r)) exp(-t/tau)
-  for the error e = sat(c) - x: a first-order lag e0 exp(-t/tau) while |e| << tau r, a ramp at
-  the rate limit r while |e| >> tau r;
+- the actuator law x' = knee((lim(c) - x) / tau, r), lim(c) = knee(|c|, c_max) c/|c|, with
+  knee(x, L) = x up to 0.8 L and 0.8 L + 0.2 L tanh((|x| - 0.8 L) / (0.2 L)) beyond, whose
+  step response has an exact solution: a first-order lag e0 exp(-t/tau) below the knee, and
+  above it a closed-form approach to the rate limit (`test_actuator_step_response_...`);
 - the thrust moment about the CG, M = (r_g - r_cg) x T u: for a gimbal a distance l aft of
   the CG, M = (0, l T u_z, -l T u_y), so positive pitch (u_z > 0) gives a positive (nose-up)
   pitching moment, and the variable-mass Euler equation starting from rest, w' = J^-1 M.
@@ -107,28 +107,45 @@ def test_zero_deflection_is_regular():
     np.testing.assert_allclose(jac, [[0.0, 0.0], [1.0, 0.0]], atol=1e-16)  # d(pitch, yaw)/dd at k=0
     jac = jax.jacobian(lambda v: thrust_direction_from_pitch_yaw(v[0], v[1]))(jnp.zeros(2))
     np.testing.assert_allclose(jac, [[0.0, 0.0], [0.0, 1.0], [1.0, 0.0]], atol=1e-16)
+    # Deflections whose squares underflow (< 1e-154 rad): finite derivatives (before: NaN).
+    jac = jax.jacobian(lambda v: jnp.stack(delta_kappa_from_pitch_yaw(v[0], v[1])))(
+        jnp.full(2, 1e-160)
+    )
+    assert np.all(np.isfinite(jac))
 
 
 # --- Actuator -------------------------------------------------------------------------------
+
+
+def _knee(x, limit, knee=0.8):
+    """The limiters' law (numpy): x up to knee * limit, then k + w tanh((|x| - k) / w)."""
+    k, w = knee * limit, (1 - knee) * limit
+    a = np.abs(x)
+    return np.where(a <= k, x, np.sign(x) * (k + w * np.tanh((a - k) / w)))
 
 
 def test_actuator_limit_keeps_commands_inside_the_cone():
     act = GimbalActuator(delta_max=5.0 * DEG, time_constant=0.1, rate_max=20.0 * DEG)
     dm = 5.0 * DEG
     rng = np.random.default_rng(3)
-    for size in (1e-6, 1e-3, 0.05, 0.0873, 0.2, 1.0, 10.0):
+    for size in (1e-6, 1e-3, 0.05, 0.0698, 0.0873, 0.2, 1.0, 10.0):
         direction = rng.normal(size=2)
         direction /= np.linalg.norm(direction)
-        out = np.asarray(act.limit(size * direction))
-        # Strictly inside while tanh(|c| / dm) < 1 in float64, on the cone beyond.
+        command = size * direction
+        out = np.asarray(act.limit(command))
+        if size <= 0.8 * dm:  # inside the knee: the command itself (before: dm tanh(|c|/dm))
+            np.testing.assert_array_equal(out, command)
+        # Radial, the knee law's magnitude; strictly inside the cone, on it once tanh is 1.
+        np.testing.assert_allclose(out, _knee(size, dm) * direction, rtol=1e-14, atol=0)
         assert np.linalg.norm(out) < dm if size < 1.0 else np.linalg.norm(out) <= dm
-        # Radial: same direction, magnitude dm tanh(|c| / dm).
-        np.testing.assert_allclose(out, dm * np.tanh(size / dm) * direction, rtol=1e-14, atol=0)
-    # Small commands pass through: relative change (|c|/dm)^2 / 3.
-    command = jnp.array([2e-4, -1e-4])
-    bound = (np.linalg.norm(command) / dm) ** 2 / 3
-    np.testing.assert_allclose(act.limit(command), command, rtol=1.01 * bound)
-    assert np.linalg.norm(act.limit(command) - command) > 0.9 * bound * np.linalg.norm(command)
+    # A constant 3 deg command of a 5 deg cone is 3 deg (the tanh law settled at 2.685 deg).
+    np.testing.assert_array_equal(act.limit(jnp.array([3.0 * DEG, 0.0])), [3.0 * DEG, 0.0])
+    # C2 across the knee: slope 1 and no curvature on both sides.
+    g = jax.grad(lambda x: act.limit(jnp.stack([x, 0.0]))[0])
+    h = jax.grad(g)
+    for x in (0.8 * dm * (1 - 1e-9), 0.8 * dm * (1 + 1e-9)):
+        assert float(g(x)) == pytest.approx(1.0, abs=1e-8)
+        assert abs(float(h(x))) < 1e-6
     # At zero: zero, with the identity as Jacobian (no NaN).
     np.testing.assert_array_equal(act.limit(jnp.zeros(2)), 0.0)
     np.testing.assert_allclose(jax.jacobian(act.limit)(jnp.zeros(2)), np.eye(2), rtol=0)
@@ -137,31 +154,33 @@ def test_actuator_limit_keeps_commands_inside_the_cone():
 def test_actuator_rate_lag_and_rate_limit():
     tau, r = 0.1, 20.0 * DEG
     act = GimbalActuator(delta_max=5.0 * DEG, time_constant=tau, rate_max=r)
-    # Small error: first-order lag (target - x) / tau, relative difference (e / (tau r))^2 / 3.
+    # Up to 0.8 of the rate limit: the first-order lag (target - x) / tau itself.
     command = jnp.array([0.01, -0.02])
-    error = np.array([1e-5, -2e-5])
+    error = np.array([1e-3, -2e-2])
     x = act.limit(command) - error
-    bound = (np.abs(error) / (tau * r)) ** 2 / 3
-    np.testing.assert_allclose(act.rate(x, command), error / tau, rtol=1.01 * bound.max())
+    np.testing.assert_allclose(act.rate(x, command), error / tau, rtol=1e-13)
     # Large error: each axis at (just below) the rate limit, with the error's sign.
-    # (From one edge of the cone towards the other: e / (tau r) = 3.5, tanh = 0.998.)
+    # (From one edge of the cone towards the other: e / (tau r) = 2 * 0.952 * 5 / 2 = 4.8.)
     command = jnp.array([1.0, -1.0])
     rate = np.asarray(act.rate(-act.limit(command), command))
     assert np.all(np.abs(rate) > 0.99 * r) and np.all(np.abs(rate) < r)
     assert rate[0] > 0 > rate[1]
     fast = GimbalActuator(delta_max=5.0 * DEG, time_constant=1e-3, rate_max=r)
     np.testing.assert_allclose(np.abs(fast.rate(jnp.zeros(2), command)), r, rtol=1e-15)
-    # The law itself at an intermediate error.
+    # The law itself at an error past the knee: 0.03 rad / tau = 0.86 r.
     e = np.asarray(act.limit(jnp.array([0.03, 0.0])))
     np.testing.assert_allclose(
-        act.rate(jnp.zeros(2), jnp.array([0.03, 0.0])), r * np.tanh(e / (tau * r)), rtol=1e-14
+        act.rate(jnp.zeros(2), jnp.array([0.03, 0.0])), _knee(e / tau, r), rtol=1e-14
     )
 
 
 @pytest.mark.parametrize(("target", "r"), [(1e-3, 0.35), (0.08, 0.1)])
 def test_actuator_step_response_exact_solution(target, r):
-    tau = 0.05
-    act = GimbalActuator(delta_max=0.0873, time_constant=tau, rate_max=r)
+    """The error e = lim(c) - x of a step obeys e' = -knee(e / tau, r): e0 exp(-t / tau) below
+    the knee k = 0.8 r tau; above it, with e = tau (k + b u), b = 0.2 r, the time to go from u0
+    to u is b tau (G(u0) - G(u)), G(u) = (k u - b ln(k cosh u + b sinh u)) / (k^2 - b^2)."""
+    tau, dm = 0.05, 0.0873
+    act = GimbalActuator(delta_max=dm, time_constant=tau, rate_max=r)
     command = jnp.array([target, 0.0])
     rate = jax.jit(lambda x: act.rate(jnp.array([x, 0.0]), command)[0])
     sol = solve_ivp(
@@ -172,25 +191,36 @@ def test_actuator_step_response_exact_solution(target, r):
         atol=1e-14,
         dense_output=True,
     )
-    e0 = float(act.limit(command)[0])
-    t = np.linspace(0.0, 1.0, 101)
-    scale = tau * r
-    error = scale * np.arcsinh(np.sinh(e0 / scale) * np.exp(-t / tau))
-    np.testing.assert_allclose(sol.sol(t)[0], e0 - error, rtol=0, atol=1e-9)
-    if target < 1e-2:
-        # Small step: the first-order lag e0 (1 - exp(-t/tau)) to (e0 / (tau r))^2 relative.
-        lag = e0 * (1 - np.exp(-t / tau))
-        np.testing.assert_allclose(sol.sol(t)[0], lag, rtol=0, atol=(e0 / scale) ** 2 * e0)
+    e0 = float(_knee(target, dm))  # the limited command (0.08 is past the cone's knee)
+    assert float(act.limit(command)[0]) == pytest.approx(e0, rel=1e-14)
+    k, b = 0.8 * r, 0.2 * r
+    t_knee = 0.0
+    if e0 / tau > k:  # the ramp towards the rate limit first
+        u0 = (e0 / tau - k) / b
+        u = np.linspace(u0, 0.0, 41)
+
+        def big_g(u):
+            return (k * u - b * np.log(k * np.cosh(u) + b * np.sinh(u))) / (k**2 - b**2)
+
+        t = b * tau * (big_g(u0) - big_g(u))
+        np.testing.assert_allclose(sol.sol(t)[0], e0 - tau * (k + b * u), rtol=0, atol=1e-9)
+        t_knee, e_knee = t[-1], tau * k
+        assert t_knee > 0.3  # most of the way at ~r: e0 / r = 0.79 s
     else:
-        # Large step: a ramp at the rate limit until the error comes down to ~ tau r.
-        early = t < (e0 - 3 * scale) / r
-        assert early.sum() > 5
-        np.testing.assert_allclose(sol.sol(t[early])[0], r * t[early], rtol=2e-3)
+        e_knee = e0
+    t = t_knee + np.linspace(0.0, 1.0 - t_knee, 41)
+    lag = e0 - e_knee * np.exp(-(t - t_knee) / tau)
+    np.testing.assert_allclose(sol.sol(t)[0], lag, rtol=0, atol=1e-9)
 
 
 def test_actuator_rejects_bad_parameters():
-    for kwargs in ({"delta_max": 0.0}, {"time_constant": -0.1}, {"rate_max": np.nan}):
-        with pytest.raises(ValueError):
+    for kwargs, field in (
+        ({"delta_max": 0.0}, "delta_max"),
+        ({"delta_max": 0.5 * np.pi}, "delta_max"),  # pitch/yaw: below 90 deg only
+        ({"time_constant": -0.1}, "time_constant"),
+        ({"rate_max": np.nan}, "rate_max"),
+    ):
+        with pytest.raises(ValueError, match=field):
             GimbalActuator(**kwargs)
 
 
