@@ -21,8 +21,9 @@ Loads in free flight, body axes, about the CG:
             relative to the air): qbar_i S CN_alpha_i(Mach) alpha_i opposite v_i's lateral part,
             alpha_i the angle between v_i and the axis, qbar_i = rho |v_i|^2 / 2. The w_rel x r_i
             terms are the pitch and yaw damping; CN_alpha_i at the CG's Mach.
-    jet     M = m_dot S w_rel, S = diag(r_N^2/2, r_N^2/4 + l^2/4, r_N^2/4 + l^2/4) (l: CG to
-            nozzle exit), the jet damping of RocketPy's equations of motion
+    jet     M = m_dot S w_rel, S = diag(r_N^2/2, r_N^2/4 + l^2, r_N^2/4 + l^2) (l: CG to
+            nozzle exit), the jet damping of RocketPy's equations of motion: the exhaust
+            leaves the nozzle disc with the lateral speed w l of its exit plane
 
 This is RocketPy's model (Barrowman surfaces, axial drag) up to the reference point of the
 equations (launchjax integrates the CG, RocketPy the centre of dry mass).
@@ -174,8 +175,9 @@ class RocketAerodynamics(AbstractAerodynamics):
         speed = safe_norm(v, axis=1)
         alpha = safe_atan2(safe_norm(lateral, axis=1), v[:, 0])
         # |v|^2 alpha e_lat = |v| (alpha / sin alpha) v_lat: exact derivative at alpha = 0.
+        # (The series only near 0: near pi, tail first, alpha / sin alpha is large.)
         sin_a = jnp.sin(alpha)
-        big = sin_a > 1e-4
+        big = (sin_a > 1e-4) | (alpha > 1.0)
         ratio = jnp.where(big, alpha / jnp.where(big, sin_a, 1.0), 1.0 + alpha**2 / 6.0)
         cn_a = interp1d(air.mach, self.lift_mach, self.cn_alpha.T)
         lift = (-0.5 * air.density * self.area * cn_a * speed * ratio)[:, None] * lateral
@@ -346,7 +348,7 @@ class Rocket(AbstractVehicle):
         thrust_b = jnp.stack([thrust, 0.0, 0.0])
         lever = motor.nozzle_position - cg_b[0]
         r2 = motor.nozzle_radius**2
-        gyration = jnp.stack([0.5 * r2, 0.25 * (r2 + lever**2), 0.25 * (r2 + lever**2)])
+        gyration = jnp.stack([0.5 * r2, 0.25 * r2 + lever**2, 0.25 * r2 + lever**2])
         jet_m = m_dot * gyration * cond.air.w_air_b
         force = aero_f + thrust_b  # thrust on the axis, through the CG: no moment
         moment = aero_m + jet_m
@@ -460,6 +462,7 @@ class RailLaunchSite(eqx.Module):
         return env.dcm_ei(t0).T @ jnp.cross(-c_ne[2], ahead)
 
     def tower_clear(self) -> AltitudeCrossing:
-        """Event: the CG climbs through the height of the top of the rail."""
+        """Event: the CG has climbed rail_length sin(inclination) above its start, so the
+        nozzle, at the rail's foot at ignition, passes the height of the rail's top."""
         top = self.altitude + self.rail_length * jnp.sin(self.inclination)
         return AltitudeCrossing(top, name="tower_clear")

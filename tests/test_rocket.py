@@ -218,6 +218,43 @@ def test_mass_properties_by_hand():
     np.testing.assert_allclose(rocket.inertia_rate(12.0, -3.0, 2), fd, rtol=1e-7)
 
 
+def test_jet_damping_and_tail_first_lift_against_rocketpy_closed_forms():
+    """Jet damping M = m_dot (r_N^2/2, r_N^2/4 + l^2, r_N^2/4 + l^2) w_rel (RocketPy's
+    `Flight.u_dot`: the exhaust leaves the nozzle disc at the lateral speed w l of its exit;
+    before: l^2/4), and a surface's lift q S CN_alpha alpha at any alpha, tail first too
+    (RocketPy's `compute_forces_and_moments`; before: ~0 within 0.006 deg of 180 deg)."""
+    from launchjax.aero import air_data
+    from launchjax.dynamics import FlightState, conditions
+
+    scenario = lj.load_scenario(SCENARIO)
+    rocket, env, y0 = scenario.vehicle, scenario.env, scenario.y0
+    t = 1.0
+    m = rocket.motor.propellant_mass_at(t) + rocket.burnout_mass()
+    y = FlightState(y0.r_i, y0.v_i, y0.q_ib, y0.w_b + jnp.array([0.0, 0.5, -0.2]), m, y0.extra)
+    cond = conditions(t, y, env)
+    cg = rocket.cg(m)
+    loads = rocket.loads(t, y, cond, cg, 2)  # free flight, burning
+    lever = float(rocket.motor.nozzle_position - cg[0])
+    r_n = float(rocket.motor.nozzle_radius)
+    gyration = np.array([r_n**2 / 2, r_n**2 / 4 + lever**2, r_n**2 / 4 + lever**2])
+    want = float(loads.m_dot) * gyration * np.asarray(cond.air.w_air_b)
+    np.testing.assert_allclose(loads.moment_b - loads.aero_moment_b, want, rtol=1e-12)
+    assert abs(want[1]) > 0.3  # (N m: the pitch term, 4 x the l^2 / 4 one)
+
+    surface = RocketAerodynamics(
+        0.01, [0.0, 1.0], [0.0, 0.0], lift_mach=[0.0, 1.0], cn_alpha=[[6.0, 6.0]], x_cp=[-1.0]
+    )
+    for lateral in (2e-2, 9e-3, 1e-3, 1e-6):
+        for axial in (-100.0, 100.0):  # tail first, nose first
+            v = np.array([axial, lateral, 0.0])
+            air = air_data(jnp.asarray(v), 1.2, 340.0, jnp.zeros(3), jnp.zeros(3))
+            force, _ = surface.loads_at(air, jnp.zeros(3), False)
+            alpha = np.arctan2(lateral, axial)
+            lift = 0.5 * 1.2 * (v @ v) * 0.01 * 6.0 * alpha
+            # (1e-8: sin(alpha) of alpha = pi - 1e-8 holds pi's rounding, 1e-16 / 1e-8.)
+            assert float(-force[1]) == pytest.approx(lift, rel=1e-7), (axial, lateral)
+
+
 # --- scenario files --------------------------------------------------------------------------
 
 
