@@ -37,6 +37,7 @@ import json
 import os
 import pathlib
 import platform
+import re
 import sys
 import time
 from collections.abc import Sequence
@@ -119,6 +120,24 @@ class Limits:
 
 
 # --- the dispersed model ------------------------------------------------------------------
+
+
+def tree_digest(tree) -> str | None:
+    """SHA-256 of a PyTree's structure, static fields and array values (None when its
+    structure's repr holds an object's address, which no other process can reproduce)."""
+    leaves, treedef = jax.tree.flatten(tree)
+    text = repr(treedef)
+    if re.search(r" at 0x[0-9a-fA-F]+", text):
+        return None
+    h = hashlib.sha256(text.encode())
+    for leaf in leaves:
+        if eqx.is_array(leaf) or isinstance(leaf, np.ndarray):
+            a = np.asarray(leaf)
+            h.update(repr((a.shape, str(a.dtype))).encode())
+            h.update(np.ascontiguousarray(a).tobytes())
+        else:
+            h.update(repr(leaf).encode())
+    return h.hexdigest()
 
 
 class FlightModel(eqx.Module):
@@ -653,6 +672,9 @@ class MonteCarlo:
         """The configuration as JSON (hashed into the manifest: resume needs it unchanged)."""
         return {
             "config": self.config,
+            # The nominal model itself, so that a resume from Python (no file in `config`)
+            # refuses a changed vehicle, environment or start as the CLI's file text does.
+            "model": tree_digest(self.model),
             "seed": self.seed,
             "t1": self.t1,
             "ts": self.ts.tolist(),

@@ -172,7 +172,8 @@ def load_campaign(config, **overrides) -> MonteCarlo:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ScenarioError(f"{path}: not valid TOML: {err}") from err
-    sources = {str(path): text}
+    # (Keyed by role, not by path: a resume may name the same file by another path.)
+    sources = {"campaign": text}
     try:
         if "scenario" in data:
             ref = data["scenario"]
@@ -188,7 +189,7 @@ def load_campaign(config, **overrides) -> MonteCarlo:
                     )
                 scen_path = builtin[ref]
             base_text = scen_path.read_text()
-            sources[str(scen_path)] = base_text
+            sources["scenario"] = base_text
             scenario_data = tomllib.loads(base_text)
             for key, value in data.items():
                 if key not in _CAMPAIGN_KEYS:

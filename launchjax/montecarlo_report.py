@@ -4,7 +4,9 @@
 `format_report` prints it with km, degrees and kPa where engineers read them.
 
 - outcomes: `stats.describe` (mean, sigma, min/max, percentiles including the 0.135 % and
-  99.865 % "3-sigma" ones) of the key summary columns over the `ok` samples;
+  99.865 % "3-sigma" ones) of the key summary columns over the `ok` samples (the cut-off
+  heading unwrapped around its circular mean, so that a due-south cloud straddling +-180 deg
+  has its own spread, not 200 deg);
 - failures: counts per `SampleStatus`, the failure rate with its one-sided 90 % upper bound;
 - ellipses: 3-sigma dispersion ellipses of the impact point (east/north offsets from its mean
   [m], for sub-orbital flights) and of the cut-off (altitude, inertial speed) pair;
@@ -53,6 +55,17 @@ def _ellipse_dict(e) -> dict:
     }
 
 
+WRAPPED = ("cutoff_heading_rad",)
+"""Angle columns that wrap at +-pi: described unwrapped around their circular mean."""
+
+
+def _unwrapped(angles: np.ndarray) -> np.ndarray:
+    """Angles [rad] as their circular mean plus their wrapped differences from it, so that
+    values on both sides of +-pi are neighbours (the mean may then lie beyond pi)."""
+    center = np.arctan2(np.mean(np.sin(angles)), np.mean(np.cos(angles)))
+    return center + wrap_angle(angles - center)
+
+
 def impact_offsets(table, ok) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(east [m], north [m], mask): impact points as offsets from their mean (local tangent
     plane on a sphere of the WGS 84 equatorial radius)."""
@@ -65,8 +78,7 @@ def impact_offsets(table, ok) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return np.zeros(len(lat)), np.zeros(len(lat)), mask
     # Longitudes as differences from one impact, wrapped to [-pi, pi): impacts on both
     # sides of the antimeridian (+-180 deg) are neighbours, not 2 pi apart.
-    lon_ref = lon[mask][0]
-    lat0, lon0 = np.mean(lat[mask]), lon_ref + np.mean(wrap_angle(lon[mask] - lon_ref))
+    lat0, lon0 = np.mean(lat[mask]), _unwrapped(lon[mask]).mean()
     east = np.where(mask, WGS84_A * np.cos(lat0) * wrap_angle(lon - lon0), 0.0)
     north = np.where(mask, WGS84_A * (lat - lat0), 0.0)
     return east, north, mask
@@ -88,13 +100,18 @@ def report(result) -> dict:
         if c in table:
             mask = ok & np.isfinite(table[c].to_numpy())
             if mask.sum() >= 2:
-                out["outcomes"][c] = stats.describe(table[c].to_numpy(), mask=mask)
+                x = table[c].to_numpy().copy()
+                if c in WRAPPED:
+                    x[mask] = _unwrapped(x[mask])
+                out["outcomes"][c] = stats.describe(x, mask=mask)
     east, north, mask = impact_offsets(table, ok)
     if mask.sum() >= 3:
         e = stats.dispersion_ellipse(east, north, mask=mask)
         out["ellipses"]["impact_east_north_m"] = _ellipse_dict(e) | {
             "center_latitude_rad": float(np.mean(table["impact_latitude_rad"][mask])),
-            "center_longitude_rad": float(np.mean(table["impact_longitude_rad"][mask])),
+            "center_longitude_rad": float(
+                wrap_angle(_unwrapped(table["impact_longitude_rad"].to_numpy()[mask]).mean())
+            ),
         }
     pair = ("cutoff_altitude_m", "cutoff_speed_inertial_m_s")
     if all(c in table for c in pair):

@@ -233,6 +233,12 @@ def test_changed_configuration_cannot_resume(tmp_path):
     b = MonteCarlo(model, spec, seed=2, **kw)
     with pytest.raises(ValueError, match="configuration differs"):
         _Store(tmp_path, b, 4, 4, resume=True)
+    # A changed nominal model, from Python (no file text in the configuration): refused
+    # (before: accepted, mixing two campaigns' samples in one table).
+    heavier = eqx.tree_at(lambda m: m.vehicle.mass, model, model.vehicle.mass * 1.001)
+    with pytest.raises(ValueError, match="configuration differs"):
+        _Store(tmp_path, MonteCarlo(heavier, spec, seed=1, **kw), 4, 4, resume=True)
+    _Store(tmp_path, MonteCarlo(_model(), spec, seed=1, **kw), 4, 4, resume=True)  # the same
 
 
 # --- sampling --------------------------------------------------------------------------

@@ -179,7 +179,7 @@ def test_bad_worker_count_is_a_clear_error(tmp_path, capsys):
 
 
 @pytest.mark.slow  # compiles a batched flight (~20 s); the Falcon 9 campaign runs in the notebook
-def test_cli_flies_a_campaign_and_resumes(tmp_path, capsys):
+def test_cli_flies_a_campaign_and_resumes(tmp_path, capsys, monkeypatch):
     config = _campaign(
         tmp_path,
         '[montecarlo]\nhistory_channels = ["altitude_m"]\nhistory_samples = 2\n'
@@ -203,8 +203,12 @@ def test_cli_flies_a_campaign_and_resumes(tmp_path, capsys):
     assert tomllib.loads(next(iter(manifest["config"]["config"]["sources"].values())))
     assert (out / "histories" / "chunk-000000.nc").exists()
     assert any(p.suffix == ".png" for p in (out / "plots").iterdir())
-    # Everything is done: a resumed run computes nothing and compiles nothing.
+    # Everything is done: a resumed run computes nothing and compiles nothing, the campaign
+    # file named by another path too (before: "the configuration differs").
     assert cli.main(argv + ["--resume", "--no-plots"]) == 0
+    assert "nothing left to compute" in capsys.readouterr().out
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["montecarlo", "c.toml", *argv[2:], "--resume", "--no-plots"]) == 0
     assert "nothing left to compute" in capsys.readouterr().out
     # The same directory without --resume is refused.
     assert cli.main(argv + ["--no-plots"]) == 2

@@ -99,3 +99,28 @@ def test_impact_offsets_across_the_antimeridian():
     assert mask.all()
     np.testing.assert_allclose(east, WGS84_A * np.cos(lat[0]) * d, rtol=1e-9)
     np.testing.assert_allclose(north, 0.0, atol=1e-6)
+
+
+def test_report_centres_and_headings_across_the_antimeridian():
+    from launchjax.montecarlo_report import report
+
+    # Four impacts within 0.1 deg of +-180 deg, and a due-south ascent's cut-off headings
+    # within 0.2 deg of 180 deg (atan2 gives +-pi): before, the centre came out at 0 deg and
+    # the headings' mean at 0 deg with a 208 deg spread.
+    lon = np.radians([179.9, -179.9, 179.95, -179.95])
+    heading = np.radians([179.9, -179.9, 179.8, -179.8])
+    cols = {
+        "index": np.arange(4),
+        "status": np.zeros(4, np.int8),
+        "impact_latitude_rad": np.radians([10.0, 10.1, 10.05, 9.95]),
+        "impact_longitude_rad": lon,
+        "cutoff_heading_rad": heading,
+    }
+    rep = report(MonteCarloResult.from_columns(cols, np.zeros(1), 0))
+    centre = rep["ellipses"]["impact_east_north_m"]["center_longitude_rad"]
+    assert abs(abs(centre) - np.pi) < 1e-12  # the mean of the four, at 180 deg
+    h = rep["outcomes"]["cutoff_heading_rad"]
+    unwrapped = np.radians([179.9, 180.1, 179.8, 180.2])
+    assert h["mean"] == pytest.approx(np.pi, abs=1e-12)
+    assert h["std"] == pytest.approx(np.std(unwrapped, ddof=1), rel=1e-9)
+    assert h["min"] == pytest.approx(unwrapped.min()) and h["max"] == pytest.approx(unwrapped.max())
