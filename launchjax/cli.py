@@ -125,6 +125,9 @@ def cmd_tune(args) -> int:
     except TuningError as err:
         print(f"launchjax tune: {err}", file=sys.stderr)
         return 1
+    except ValueError as err:  # found as the loss is traced (e.g. a misspelt outcome)
+        print(f"launchjax tune: {err}", file=sys.stderr)
+        return 2
     elapsed = time.perf_counter() - start
     history = result["history"]
     grad_s = sorted(h["seconds"] for h in history[1:]) or [history[0]["seconds"]]

@@ -129,16 +129,19 @@ class Trajectory(eqx.Module):
         np.savetxt(path, table, delimiter=",", header=",".join(names), comments="", fmt="%.12g")
 
     def to_netcdf(self, path) -> None:
-        """Write `channels()` as NetCDF-3 (xarray.open_dataset, dimension `time_s`)."""
+        """Write `channels()` as NetCDF-3: one dimension `time_s`, whose variable of that
+        name is its coordinate (xarray.open_dataset: `ds.sel(time_s=10.0)`); each channel
+        carries its unit suffix in its name."""
         from scipy.io import netcdf_file
 
         data = {k: np.asarray(v, dtype=float) for k, v in self.channels().items()}
         with netcdf_file(path, "w") as f:
-            f.createDimension("time", len(self.ts))
+            f.createDimension("time_s", len(self.ts))
             for k, v in data.items():
-                var = f.createVariable(k, "d", ("time",))
+                var = f.createVariable(k, "d", ("time_s",))
                 var[:] = v
-            valid = f.createVariable("valid", "i", ("time",))
+            f.variables["time_s"].units = "s"
+            valid = f.createVariable("valid", "i", ("time_s",))
             valid[:] = np.asarray(self.valid, dtype=np.int32)
             f.status = FlightStatus(int(self.status)).name
 

@@ -121,6 +121,17 @@ def _get(model, target):
 # --- loss terms -------------------------------------------------------------------------
 
 
+def _outcome(summary, term):
+    """The summary column a term names; a misspelt one is an error naming the term and the
+    columns there are (raised as the loss is traced, before any flight runs)."""
+    if term.outcome not in summary:
+        raise ValueError(
+            f"{type(term).__name__}({term.outcome!r}): no such outcome; the flight summary's "
+            f"columns are {', '.join(sorted(summary))}"
+        )
+    return summary[term.outcome]
+
+
 @dataclasses.dataclass(frozen=True)
 class Target:
     """((outcome - target) / scale)^2 x weight."""
@@ -131,7 +142,7 @@ class Target:
     weight: float = 1.0
 
     def __call__(self, summary, hist):
-        return self.weight * ((summary[self.outcome] - self.target) / self.scale) ** 2
+        return self.weight * ((_outcome(summary, self) - self.target) / self.scale) ** 2
 
 
 @dataclasses.dataclass(frozen=True)
@@ -146,7 +157,7 @@ class Limit:
     weight: float = 1.0
 
     def __call__(self, summary, hist):
-        excess = (summary[self.outcome] - self.limit) / self.scale
+        excess = (_outcome(summary, self) - self.limit) / self.scale
         excess = excess if self.side == "upper" else -excess
         return self.weight * jax.nn.softplus(excess) ** 2
 
@@ -160,7 +171,7 @@ class Minimize:
     weight: float = 1.0
 
     def __call__(self, summary, hist):
-        return self.weight * summary[self.outcome] / self.scale
+        return self.weight * _outcome(summary, self) / self.scale
 
 
 def _valid(hist, channel):

@@ -215,6 +215,10 @@ def test_run_command_writes_csv_netcdf_json(tmp_path, capsys):
 
     with netcdf_file(nc_path, "r", mmap=False) as f:
         assert f.variables["altitude_m"].data.shape == (301,)
+        # One dimension, time_s, with its coordinate variable (the NetCDF convention that
+        # xarray reads as a coordinate: before, a dimension "time" with no coordinate).
+        assert f.variables["altitude_m"].dimensions == ("time_s",)
+        np.testing.assert_allclose(f.variables["time_s"][:], np.arange(301) * 0.1, atol=1e-12)
     pd = pytest.importorskip("pandas")
     frame = pd.read_csv(csv_path)
     assert len(frame) == 301 and frame["altitude_m"].iloc[0] == pytest.approx(9144.0)

@@ -187,6 +187,13 @@ def test_bad_tuning_setups_are_rejected(tuner, kwargs, match):
         Tuner(tuner.mc, params, terms, **args)
 
 
+def test_a_misspelt_outcome_names_the_term_before_any_flight(tuner):
+    # Found as the loss is traced (before: a bare KeyError from inside the trace).
+    bad = Tuner(tuner.mc, tuner.params, [Target("final_altitud_m", 0.0, scale=1.0)])
+    with pytest.raises(ValueError, match=r"Target\('final_altitud_m'\): no such outcome.*final_"):
+        bad.loss()
+
+
 # --- robust tuning ------------------------------------------------------------------------
 #
 # The vehicle's mass is dispersed (20 %, 1 sigma). Drag is what makes the impact range depend
