@@ -52,8 +52,9 @@ def test_loss_gradient_matches_central_differences_through_moving_events(tuner):
             fd = (tuner.loss(e) - tuner.loss(-e)) / (2 * h)
             errors[i, k] = abs(fd - grad[k]) / abs(grad[k])
     # A V-shaped sweep per parameter: truncation at large steps, solver noise at small ones.
-    # Measured best: kick time 2.6e-7 (at 1e-3), mass flow 1.2e-8 (1e-2), kick angle 7.2e-9
-    # (1e-4), bandwidth 3.1e-6 (1e-4) (with the Illinois event root finder; with Newton's:
-    # 4.0e-7, 1.3e-7, 9.5e-8, 5.2e-7).
+    # Measured best: kick time 4.3e-7 (at 1e-3), mass flow 6.9e-9 (1e-2), kick angle 3.7e-8
+    # (1e-4), bandwidth 2.1e-6 (1e-4) (the actuator with its knee limits; with the earlier
+    # tanh limits: 2.6e-7, 1.2e-8, 7.2e-9, 3.1e-6; with Newton's event root finder instead
+    # of Illinois: 4.0e-7, 1.3e-7, 9.5e-8, 5.2e-7).
     best = errors.min(axis=0)
     assert np.all(best < 1e-5), errors

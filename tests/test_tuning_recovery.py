@@ -55,7 +55,7 @@ def test_detuned_attitude_controller_is_tuned_back_to_the_known_good_gains():
     tuner = Tuner(detuned, [Parameter(p, "positive") for p in GAINS], terms, adjoint="forward")
     result = tuner.run(steps=30, optimizer=optax.lbfgs(0.5, linesearch=None), progress=False)
 
-    # Measured: 18.6 -> 3.5e-9; omega_n 2.00003, zeta 0.70002.
+    # Measured: 18.5 -> 3.4e-9; omega_n 2.00003, zeta 0.70001.
     assert result["initial_loss"] > 10.0
     assert result["loss"] < 1e-7
     for path, value in result["values"].items():
