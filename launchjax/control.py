@@ -35,8 +35,8 @@ from launchjax.numerics import (
     check_option,
     check_positive,
     interp1d,
+    knee_clip,
     safe_norm,
-    smooth_clip,
 )
 from launchjax.tvc import AbstractGimbalCommand
 
@@ -141,9 +141,8 @@ class AttitudeController(AbstractGimbalCommand):
         # smoothly to sin(2 delta_max) (the actuator limits the cone to delta_max).
         knee = jnp.sin(jnp.minimum(info.delta_max, 0.7))
         limit = jnp.sin(jnp.minimum(2.0 * info.delta_max, 1.4))
-        over = knee + smooth_clip(jnp.maximum(size - knee, 0.0), limit - knee)
         safe = jnp.where(size > 0, size, 1.0)
-        lateral = lateral * jnp.where(size > knee, over / safe, 1.0)
+        lateral = lateral * jnp.where(size > 0, knee_clip(size, limit, knee / limit) / safe, 1.0)
         u_x = jnp.sqrt(1.0 - jnp.sum(lateral**2))
         gimbal = jnp.stack([jnp.arctan2(lateral[1], u_x), jnp.arctan2(lateral[0], u_x)])
         # Without thrust the gimbal has no authority: centre it.

@@ -28,7 +28,6 @@ __all__ = [
     "wrap_angle",
     "interp1d",
     "interp_table",
-    "smooth_clip",
     "knee_clip",
     "smooth_max",
     "require_x64",
@@ -65,13 +64,27 @@ def safe_normalize(x: ArrayLike, axis: int = -1) -> Array:
     return jnp.where(ok, x / jnp.where(ok, n, 1.0), 0.0)
 
 
+@jax.custom_jvp
+def _atan2(y, x):
+    return jnp.arctan2(y, x)
+
+
+@_atan2.defjvp
+def _atan2_jvp(primals, tangents):
+    # atan2's own derivative, (x dy - y dx) / (x^2 + y^2), but 0 where the squares underflow
+    # (|x|, |y| below ~1e-154), where JAX's rule gives 0/0.
+    (y, x), (dy, dx) = primals, tangents
+    r2 = x * x + y * y
+    ok = r2 > 0
+    return jnp.arctan2(y, x), jnp.where(ok, (x * dy - y * dx) / jnp.where(ok, r2, 1.0), 0.0)
+
+
 def safe_atan2(y: ArrayLike, x: ArrayLike) -> Array:
-    """atan2(y, x) with value 0 and zero gradient at the origin (y = x = 0)."""
+    """atan2(y, x) with value 0 and zero gradient at the origin (y = x = 0), and finite
+    gradients down to the smallest floats."""
     y, x = jnp.asarray(y), jnp.asarray(x)
-    # (The squares, not the values: atan2's derivative x / (x^2 + y^2) is 0/0 where they
-    # underflow, below ~1e-154.)
-    ok = x * x + y * y > 0
-    return jnp.where(ok, jnp.arctan2(jnp.where(ok, y, 0.0), jnp.where(ok, x, 1.0)), 0.0)
+    ok = (x != 0) | (y != 0)
+    return jnp.where(ok, _atan2(jnp.where(ok, y, 0.0), jnp.where(ok, x, 1.0)), 0.0)
 
 
 def solve3(a: ArrayLike, b: ArrayLike) -> Array:
@@ -191,12 +204,6 @@ def interp_table(x: ArrayLike, y: ArrayLike, xp: ArrayLike, yp: ArrayLike, fp: A
         + fp[i, j + 1] * (1 - u) * v
         + fp[i + 1, j + 1] * u * v
     )
-
-
-def smooth_clip(x: ArrayLike, limit: ArrayLike) -> Array:
-    """Smooth saturation limit * tanh(x / limit): slope 1 at 0, |result| < limit, C-infinity."""
-    x, limit = jnp.asarray(x), jnp.asarray(limit)
-    return limit * jnp.tanh(x / limit)
 
 
 def knee_clip(x: ArrayLike, limit: ArrayLike, knee: float = 0.8) -> Array:

@@ -259,21 +259,27 @@ def test_interp_table_hand_case_and_grad():
     np.testing.assert_allclose([gx, gy], [0.75 * 2.0 + 0.25 * 4.0, 4.0], rtol=1e-15)
 
 
-# --- smooth_clip / smooth_max ----------------------------------------------------------------
+# --- knee_clip / smooth_max ------------------------------------------------------------------
 
 
-def test_smooth_clip_bounds_and_unit_slope_at_zero():
-    limit = 2.5
-    x = np.linspace(-50.0, 50.0, 1001)
-    y = N.smooth_clip(x, limit)
-    assert np.all(np.abs(y) <= limit)
-    assert np.all(np.diff(np.asarray(y)) >= -1e-14)  # monotone (to round-off)
-    assert float(N.smooth_clip(0.0, limit)) == 0.0
-    np.testing.assert_allclose(jax.grad(N.smooth_clip)(0.0, limit), 1.0, rtol=1e-15)
-    np.testing.assert_allclose(y, limit * np.tanh(x / limit), rtol=1e-15)
-    # Odd, and close to x for |x| << limit.
-    np.testing.assert_allclose(N.smooth_clip(-x, limit), -y, rtol=1e-15)
-    np.testing.assert_allclose(N.smooth_clip(1e-4, limit), 1e-4, rtol=1e-8)
+def test_knee_clip_is_exact_inside_its_knee_and_c2_beyond():
+    limit, knee = 2.5, 0.8
+    x = np.linspace(-50.0, 50.0, 10001)
+    y = np.asarray(N.knee_clip(x, limit))
+    inside = np.abs(x) <= knee * limit
+    np.testing.assert_array_equal(y[inside], x[inside])  # a hard limit's values inside
+    k, w = knee * limit, (1 - knee) * limit
+    beyond = np.sign(x) * (k + w * np.tanh((np.abs(x) - k) / w))
+    np.testing.assert_allclose(y[~inside], beyond[~inside], rtol=1e-15)
+    assert np.all(np.abs(y) <= limit) and np.all(np.diff(y) >= -1e-15)  # monotone
+    assert float(N.knee_clip(2.5, limit)) == pytest.approx(k + w * np.tanh(1.0))  # 0.952 L
+    np.testing.assert_allclose(N.knee_clip(-x, limit), -y, rtol=1e-15)  # odd
+    # C2 at the knee: slope 1 and no curvature from both sides; finite derivatives at 0.
+    d1, d2 = jax.grad(N.knee_clip), jax.grad(jax.grad(N.knee_clip))
+    for at in (k * (1 - 1e-12), k * (1 + 1e-12), -k * (1 + 1e-12)):
+        assert float(d1(at, limit)) == pytest.approx(1.0, abs=1e-10)
+        assert abs(float(d2(at, limit))) < 1e-9
+    assert float(d1(0.0, limit)) == 1.0
 
 
 def test_smooth_max_bounds():
