@@ -142,9 +142,12 @@ class OrbitInsertion(AbstractEvent):
 class IncidenceLimit(AbstractEvent):
     """Loss of control: alpha_t exceeds `limit` [rad] at dynamic pressure: terminal.
 
-    The condition limit - alpha_t min(q-bar / qbar_floor, 1) is continuous in time and falls
-    through zero when alpha_t > limit at q-bar >= qbar_floor [Pa] (below the floor a larger
-    alpha_t is needed: on the pad and in near-vacuum alpha_t is ill-defined and harmless).
+    The condition limit max(1 - alpha_t / limit, 1 - q-bar / qbar_floor) is continuous in
+    time and falls through zero when alpha_t > limit while q-bar > qbar_floor [Pa], whichever
+    comes second (below the floor, on the pad and in near-vacuum, alpha_t is ill-defined and
+    harmless; before, a large enough alpha_t fired it there too). A flight that starts beyond
+    both has no crossing: it is not stopped (a Monte Carlo sample is still flagged, by its
+    output times).
     Monte Carlo runs use it to stop a tumbling sample at once instead of integrating it to
     `max_steps` (with `batching="vmap"` its whole chunk would wait for it). `phases` (static)
     limits the check to those flight phases (e.g. the powered ones: a spent stage coasting without
@@ -164,11 +167,15 @@ class IncidenceLimit(AbstractEvent):
         self.name, self.terminal, self.direction = name, True, False
 
     def condition(self, t, y, diag):
-        weight = jnp.minimum(diag.air.qbar / self.qbar_floor, 1.0)
+        over_alpha = 1.0 - diag.air.alpha_total / self.limit
+        floor = jnp.asarray(self.qbar_floor, dtype=float)
+        positive = floor > 0  # (a zero floor: every q-bar counts)
+        over_qbar = 1.0 - diag.air.qbar / jnp.where(positive, floor, 1.0)
+        value = self.limit * jnp.where(positive, jnp.maximum(over_alpha, over_qbar), over_alpha)
         if self.phases is not None:
             active = jnp.any(jnp.asarray(diag.phase) == jnp.asarray(self.phases))
-            weight = jnp.where(active, weight, 0.0)
-        return self.limit - diag.air.alpha_total * weight
+            value = jnp.where(active, value, self.limit)
+        return value
 
 
 class EventRecord(eqx.Module):

@@ -99,9 +99,11 @@ class Limits:
         ground_impact_fails: a ground impact marks the sample failed (None: for a
             `LaunchVehicle`, not for other vehicles, e.g. a rail-launched `Rocket`, whose
             flight to the ground is a landing dispersion).
-        stop_on_alpha: with max_alpha, end a flight when alpha_t exceeds it at q-bar
-            (`events.IncidenceLimit`) rather than flying the tumble out: a chunk runs as
-            long as its slowest sample, and a tumbling one is the slowest.
+        stop_on_alpha: with max_alpha, end a flight when alpha_t exceeds it while q-bar is
+            above alpha_qbar_floor (`events.IncidenceLimit`) rather than flying the tumble
+            out: a chunk runs as long as its slowest sample, and a tumbling one is the
+            slowest. The status is the same either way (a flight that starts beyond both has
+            no crossing and is flown out, then flagged by its output times).
     """
 
     max_alpha: float | None = None
@@ -308,8 +310,18 @@ def flight_summary(
     powered = _powered_phases(vehicle)
     if powered is not None:  # incidence is controlled (and checked) in powered flight
         alpha_on = alpha_on & jnp.isin(traj.phases, jnp.asarray(powered))
-    max_alpha = jnp.max(jnp.where(alpha_on, ch["alpha_total_rad"], 0.0))
-    max_gimbal = jnp.max(jnp.where(valid, ch["gimbal_delta_rad"], 0.0))
+    # The end of the flight too (a terminal event falls between output times; a flight
+    # stopped by its incidence limit ends at it).
+    end_on = ch_end["qbar_pa"] >= limits.alpha_qbar_floor
+    if powered is not None:
+        end_on = end_on & jnp.isin(traj.phases[-1], jnp.asarray(powered))
+    max_alpha = jnp.maximum(
+        jnp.max(jnp.where(alpha_on, ch["alpha_total_rad"], 0.0)),
+        jnp.where(end_on, ch_end["alpha_total_rad"], 0.0),
+    )
+    max_gimbal = jnp.maximum(
+        jnp.max(jnp.where(valid, ch["gimbal_delta_rad"], 0.0)), ch_end["gimbal_delta_rad"]
+    )
 
     occurred, t_c, y_c = _cutoff(traj, model)
     c2 = ch_cutoff

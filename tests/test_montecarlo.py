@@ -40,7 +40,14 @@ from launchjax.dispersions import (
     TruncatedNormal,
     Uniform,
 )
-from launchjax.montecarlo import FlightModel, MonteCarlo, MonteCarloResult, SampleStatus, _Store
+from launchjax.montecarlo import (
+    FlightModel,
+    Limits,
+    MonteCarlo,
+    MonteCarloResult,
+    SampleStatus,
+    _Store,
+)
 
 DEG = np.pi / 180.0
 
@@ -609,11 +616,54 @@ def test_incidence_limit_condition_weights_alpha_by_dynamic_pressure_and_phase()
         )
         return float(ev.condition(0.0, None, diag))
 
-    assert cond(0.5, 8000.0, 1) == pytest.approx(0.2 - 0.5)  # fires: alpha above the limit
-    assert cond(0.5, 2500.0, 3) == pytest.approx(0.2 - 0.25)  # half weight below the floor
+    # limit max(1 - alpha / limit, 1 - q-bar / floor): below zero when both are exceeded.
+    assert cond(0.5, 8000.0, 1) == pytest.approx(0.2 * (1 - 8000.0 / 5000.0))  # fires
+    assert cond(0.1, 8000.0, 1) == pytest.approx(0.2 * (1 - 0.1 / 0.2))  # within the limit
+    # Below the floor no alpha_t fires it (before: alpha_t weighted by q-bar / floor did).
+    assert cond(0.5, 2500.0, 3) == pytest.approx(0.2 * (1 - 2500.0 / 5000.0))
+    assert cond(30.0, 4999.0, 3) > 0.0
     assert cond(3.0, 0.0, 1) == pytest.approx(0.2)  # on the pad: never
     assert cond(3.0, 8000.0, 2) == pytest.approx(0.2)  # coasting: not checked
     assert ev.terminal and ev.direction is False and ev.name == "loss_of_control"
+    no_floor = IncidenceLimit(0.2, qbar_floor=0.0)
+    diag = types.SimpleNamespace(
+        air=types.SimpleNamespace(alpha_total=jnp.asarray(0.5), qbar=jnp.asarray(0.0)),
+        phase=jnp.asarray(0),
+    )
+    assert float(no_floor.condition(0.0, None, diag)) == pytest.approx(0.2 - 0.5)
+
+
+def test_the_incidence_status_is_the_same_stopped_or_not_and_its_peak_reaches_the_stop():
+    """excessive_alpha means alpha_t above the limit while q-bar is above the floor, whether
+    the event stops the flight (stop_on_alpha) or not; a stopped sample's max_alpha_rad is
+    the limit it reached (the end of the flight counts)."""
+    env = lj.Environment.spherical()
+    body = lj.RigidBody(mass=10.0, inertia=[1.0, 1.0, 1.0], aero=lj.ConstantDrag(0.3, 0.01))
+    y0 = lj.initial_state(
+        env,
+        latitude=0.1,
+        longitude=0.2,
+        altitude=2000.0,
+        mass=10.0,
+        velocity_ned=[0.0, 150.0, -150.0],
+        euler_ned=(np.pi / 2, np.pi / 4, 0.0),
+    )  # fmt: skip  (the nose along the velocity: alpha_t grows to 2 rad as the path arcs)
+    model = FlightModel(body, env, y0=y0, events=(lj.GroundImpact(),))
+    ts = np.linspace(0.0, 60.0, 61)
+
+    def fly(**limits):
+        mc = MonteCarlo(model, DispersionSet([]), t1=60.0, ts=ts, limits=Limits(**limits))
+        return mc.run_indices([0])
+
+    # q-bar never reaches a 100 kPa floor (23.5 kPa at most): ok both ways (before: the
+    # stopped flight was excessive_alpha at 27.4 s).
+    for stop in (True, False):
+        c = fly(max_alpha=0.2, alpha_qbar_floor=1e5, stop_on_alpha=stop)
+        assert c["status"][0] == SampleStatus.ok and c["max_alpha_rad"][0] == 0.0, stop
+    c = fly(max_alpha=0.05, alpha_qbar_floor=100.0)
+    assert c["status"][0] == SampleStatus.excessive_alpha
+    assert c["event.loss_of_control_s"][0] == pytest.approx(c["t_final_s"][0])
+    assert c["max_alpha_rad"][0] == pytest.approx(0.05, rel=1e-9)  # (before: 0.034)
 
 
 def test_replace_keeps_every_other_setting(mc):
