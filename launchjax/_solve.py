@@ -131,14 +131,18 @@ class EventRootFinder(optx.AbstractRootFinder):
         return y, aux, {}
 
 
-def event_conditions(events, phased: bool):
-    """The conditions of a solve, stacked: [phase end (if phased)] + the user events, fired
-    ones masked (1). A function (t, state, args) of the unflattened `FlightState`, traced
-    once and shared by every caller: diffrax's conditions (`diffrax_event`) and the event
-    times' derivative (`simulate._at_event`)."""
+def event_conditions(phased: bool):
+    """The conditions of a solve, stacked: [phase end (if phased)] + the user events (the
+    last item of `args`), fired ones masked (1). A function (t, state, args) of the
+    unflattened `FlightState`, traced once and shared by every caller: diffrax's conditions
+    (`diffrax_event`) and the event times' derivative (`simulate._at_event`)."""
 
     def values(t, y, args):
-        vehicle, env, phase, t_phase, fired, constants, mute = args
+        # The events come in `args`, not from the closure: their parameters (an impact
+        # altitude, a target orbit) are then stopped with the rest for diffrax's root find and
+        # differentiated by `simulate._at_event` (closed over, reverse mode saw a zero
+        # Jacobian for the event time and failed).
+        vehicle, env, phase, t_phase, fired, constants, mute, events = args
         diag = DiagnosticsView(t, y, vehicle, env, phase)
         out = [vehicle.phase_end(phase, t, y, diag, t_phase, constants)] if phased else []
         # Fired events, and those that cannot happen on the pad while the vehicle is held

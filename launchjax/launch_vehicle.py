@@ -15,7 +15,9 @@ Flight sequence (phases; `simulate` integrates each as its own diffrax segment):
                dropped (velocity unchanged, so momentum is continuous) and stage k + 1 ignites.
                The last stage coasts to the end of the flight.
 
-Lift-off is at t0 when thrust already exceeds weight. Events recorded: `liftoff`,
+Lift-off is at t0 when thrust already exceeds weight, or when the vehicle starts moving
+relative to the Earth (faster than `AT_REST` m/s: an upper stage started from a separation
+state is in flight whatever its thrust). Events recorded: `liftoff`,
 `burnout_<k>`, `separation_<k>` (k from 1). Engine-out and throttle knots are declared to the
 solver as jump times.
 
@@ -52,6 +54,10 @@ from launchjax.vehicle import AbstractVehicle, Loads
 
 __all__ = ["Stage", "LaunchVehicle", "PadHold"]
 
+AT_REST = 1e-3
+"""Speed [m/s] relative to the Earth below which a vehicle at the start of its flight stands
+on the pad (held there until its thrust exceeds its weight); above it, it is in flight."""
+
 
 class Stage(eqx.Module):
     """One stage, with the data of the stack while it is the active stage.
@@ -67,7 +73,9 @@ class Stage(eqx.Module):
         actuator: gimbal actuator (limits, lag, rate).
         throttle: throttle schedule over mission time.
         engine_out_time: time [s] at which one engine fails (inf: never).
-        coast_time: time [s] between burnout and separation (0: immediately).
+        coast_time: time [s] between burnout and separation (0: immediately; at 0 the
+            flight's derivative w.r.t. it is 0, that of a phase that is skipped: a tuned
+            coast time starts above 0).
         misalignment: fixed (pitch, yaw) offset of the thrust line [rad].
     """
 
@@ -211,8 +219,11 @@ class LaunchVehicle(AbstractVehicle):
         return on_pad | (phase % 2 == 1)
 
     def initial_phase(self, t, state, diag):
+        # Held on the pad only if it stands still on the Earth (before: a start in flight
+        # with T/W < 1 was held to the Earth, moving in a straight line without gravity).
         pad = self.flight_constants(t, state, diag)
-        return jnp.where(self._liftoff_margin(t, state, diag, pad) > 0, 1, 0)
+        moving = jnp.sum(diag.v_e**2) > AT_REST**2
+        return jnp.where(moving | (self._liftoff_margin(t, state, diag, pad) > 0), 1, 0)
 
     def flight_constants(self, t, state, diag) -> PadHold:
         """The pad's environment at the start of the flight (t, state): what the lift-off

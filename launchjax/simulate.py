@@ -4,7 +4,9 @@ The solve is a fixed number of diffrax segments run by `lax.scan` (one per phase
 non-terminal event, and a spare): each segment integrates until any not-yet-fired event occurs
 or t1 is reached, the event's time and state are recorded, and the next segment continues from
 there (when two conditions crossed in the segment's last step, the earlier is found by flying
-the segment again: `simulate`). A terminal
+the segment again: `simulate`; a condition is taken to have crossed when it fell from >= 0 at
+the segment's start to <= 0 at its end, so one that was below zero at the start, rose and fell
+back within the segment is not caught). A terminal
 event (or a solver failure) ends the flight; the remaining segments are empty. Output times
 `ts` are saved from whichever segment covers them; times after a terminal event are marked
 invalid in `Trajectory.valid` and hold the final state.
@@ -224,7 +226,7 @@ def simulate(
     terminal = jnp.array([e.terminal for e in events], dtype=bool)
     # One segment per phase and non-terminal event, and one more for a retry (`segment`).
     n_segments = n_phases + sum(not e.terminal for e in events) + 1
-    conditions = solve.event_conditions(events, phased=n_phases > 1)
+    conditions = solve.event_conditions(phased=n_phases > 1)
     n_conditions = int(n_phases > 1) + n_events
     # `segment`'s check of a missed crossing looks at the user events (the phase end, listed
     # first, is the one diffrax finds: it is never missed).
@@ -250,7 +252,7 @@ def simulate(
         t_start, y, phase, t_phase, fired, done, ev_t, ev_y, ph_t, ph_y, status, mute = carry
         t_begin = jnp.where(done, t1, t_start)
         # constants: before the scan; mute: the conditions left out of a retry
-        args = (vehicle, env, phase, t_phase, fired, constants, mute)
+        args = (vehicle, env, phase, t_phase, fired, constants, mute, events)
         # Each solve starts at a constant time. A start time that depends on the parameters
         # (an event's) enters through the state instead: y(t_s) = y + (t_s - t) f(t, y),
         # which changes no value (t_s = t) and carries the derivative exactly. Left in the
@@ -292,7 +294,12 @@ def simulate(
             )[:, user]
             o_start, o_end = oriented(both[0], both[0]), oriented(both[1], both[0])
             hit = jnp.stack([jnp.asarray(m) for m in sol.event_mask])
-            missed = ~mute[user] & ~hit[user] & (o_start > 0) & (o_end < 0) & jnp.any(hit)
+            # A fall through zero between the two ends, including one from exactly zero at
+            # the start (a flight from the ground) or to exactly zero at the end (a tie with
+            # the event found, within its root find): either would not fire in the next
+            # segment, which starts there (diffrax needs a strict sign change).
+            crossed = (o_start >= 0) & (o_end <= 0) & (o_start > o_end)
+            missed = ~mute[user] & ~hit[user] & crossed & jnp.any(hit)
             missed = jnp.concatenate([jnp.zeros(n_conditions - n_events, dtype=bool), missed])
             retry = jnp.any(missed) & ~done
         else:

@@ -785,3 +785,41 @@ def test_motion_events_cannot_fire_while_the_vehicle_is_held_on_the_pad():
         assert traj.status_name() == "ok" and float(traj.t_final) == T1
         for name in ("ground_impact", "apogee", "zero", "liftoff"):
             assert not bool(traj.events[name].occurred), (latitude, name)
+
+
+def test_a_vehicle_started_in_flight_flies_whatever_its_thrust_to_weight():
+    """An upper stage started from a separation state with T/W = 0.5 is in flight (phase 1)
+    from t0, not held to the Earth as on a pad (before: it moved in a straight line, without
+    gravity or thrust): against scipy's integration of the point-mass equations, the nose
+    fixed in inertial space, thrust along it."""
+    from scipy.integrate import solve_ivp
+
+    env = _environment(mu=WGS84_MU)  # not rotating: ECI = ECEF, vacuum
+    y0 = lj.initial_state(
+        env,
+        latitude=0.0,
+        longitude=0.0,
+        altitude=200e3,
+        mass=M_FULL[0],
+        velocity_ned=(0.0, 7000.0, 0.0),
+        euler_ned=(np.pi / 2, 0.0, 0.0),
+        extra=jnp.zeros(2),
+    )  # fmt: skip  (the nose east, along the velocity)
+    g0 = WGS84_MU / float(jnp.sum(y0.r_i**2))
+    thrust = 0.5 * M_FULL[0] * g0 / N_ENGINES[0]  # per engine: T/W = 0.5
+    vehicle = _vehicle(thrust=thrust)
+    ts = jnp.linspace(0.0, 15.0, 4)
+    traj = _run(vehicle, env, y0, ts, t1=15.0)
+    assert traj.status_name() == "ok" and np.all(np.asarray(traj.phases) == 1)
+    nose = np.asarray(lj.quaternion.dcm_from_quat(y0.q_ib))[:, 0]
+    mdot = N_ENGINES[0] * MDOT[0]
+
+    def rhs(t, s):
+        r, v, m = s[:3], s[3:6], s[6]
+        a = -WGS84_MU * r / np.linalg.norm(r) ** 3 + N_ENGINES[0] * thrust / m * nose
+        return np.concatenate([v, a, [-mdot]])
+
+    s0 = np.concatenate([np.asarray(y0.r_i), np.asarray(y0.v_i), [M_FULL[0]]])
+    ref = solve_ivp(rhs, (0.0, 15.0), s0, t_eval=np.asarray(ts), rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(np.asarray(traj.ys.r_i), ref.y[:3].T, rtol=0, atol=1e-3)
+    np.testing.assert_allclose(np.asarray(traj.ys.v_i), ref.y[3:6].T, rtol=0, atol=1e-5)

@@ -569,3 +569,49 @@ def test_the_earlier_of_two_events_in_one_step_is_found_first(order):
         assert bool(rec.occurred) and float(rec.t) == pytest.approx(fall(h), abs=1e-9), name
     assert not bool(traj.events["a10"].occurred)
     np.testing.assert_array_equal(np.asarray(traj.valid), np.arange(11) <= 4)
+
+
+@pytest.mark.parametrize("h0, offset", [(0.0, None), (10.0, 1e-10), (10.0, 0.0)])
+def test_a_ground_impact_beside_another_event_in_its_step_is_not_lost(h0, offset):
+    """A shot up at 100 m/s from h0, with another event listed before the terminal impact
+    whose crossing falls in the impact's solver step: (a) a timer 0.05 s after the impact,
+    on a flight from the ground, where the impact's condition starts at exactly 0; (b) a
+    descent through `offset` m, tied with the impact within its root find. Before, both flew
+    on underground to t1 with status ok."""
+    env = Environment.flat(G)
+    body = RigidBody(10.0, [1.0, 1.0, 1.0])
+    y0 = initial_state(
+        env, latitude=0.0, longitude=0.0, altitude=h0, mass=10.0, velocity_ned=(0, 0, -100.0)
+    )
+    t_hit = (100.0 + np.sqrt(100.0**2 + 2 * G * h0)) / G
+    if offset is None:
+        first = ConditionEvent(lambda t, y, d: t_hit + 0.05 - t, name="other", direction=False)
+    else:
+        first = AltitudeCrossing(offset, "other", direction=False)
+    traj = simulate(body, env, y0, t1=40.0, events=(first, GroundImpact()))
+    assert traj.status_name() == "event"
+    assert bool(traj.events["ground_impact"].occurred)
+    assert float(traj.t_final) == pytest.approx(t_hit, abs=1e-8)
+
+
+def test_reverse_mode_differentiates_an_event_time_by_the_event_s_own_parameter():
+    """d t_impact / d (the ground's altitude h_g) = -1 / sqrt(v0^2 - 2 g h_g), in both modes
+    (before: reverse mode failed, the event's parameters closed over by its condition)."""
+    import diffrax
+
+    env = Environment.flat(G)
+    body = RigidBody(10.0, [1.0, 1.0, 1.0])
+    y0 = initial_state(
+        env, latitude=0.0, longitude=0.0, altitude=0.0, mass=10.0, velocity_ned=(0, 0, -100.0)
+    )
+
+    def t_impact(h_ground, adjoint=None):
+        events = (Apogee(), GroundImpact(altitude=h_ground))
+        traj = simulate(body, env, y0, t1=40.0, events=events, adjoint=adjoint)
+        return traj.events["ground_impact"].t
+
+    h_g = -50.0
+    exact = -1.0 / np.sqrt(100.0**2 - 2 * G * h_g)
+    assert float(jax.jit(jax.grad(t_impact))(h_g)) == pytest.approx(exact, rel=1e-9)
+    forward = jax.jit(jax.jacfwd(lambda h: t_impact(h, diffrax.ForwardMode())))
+    assert float(forward(h_g)) == pytest.approx(exact, rel=1e-9)
