@@ -195,8 +195,9 @@ def readme_table(records, m: dict, docs_link: str) -> list[str]:
             (
                 f"vs RocketPy, {r.get('scenario')}",
                 f"warm flight {fmt(r.get('single_flight'))} x faster than a RocketPy flight; "
-                f"Monte Carlo {fmt(r.get('montecarlo'))} x RocketPy's serial rate "
-                f"(target {fmt(r.get('target'))} x)",
+                f"Monte Carlo {fmt(r.get('montecarlo_vs_rocketpy_single_flight'))} x "
+                f"RocketPy's per-flight rate (target {fmt(r.get('target'))} x), "
+                f"{fmt(r.get('montecarlo'))} x its serial Monte Carlo's",
             )
         )
     lines = [
