@@ -4,9 +4,10 @@ The solve is a fixed number of diffrax segments run by `lax.scan` (one per phase
 non-terminal event, and a spare): each segment integrates until any not-yet-fired event occurs
 or t1 is reached, the event's time and state are recorded, and the next segment continues from
 there (when two conditions crossed in the segment's last step, the earlier is found by flying
-the segment again: `simulate`; a condition is taken to have crossed when it fell from >= 0 at
-the segment's start to <= 0 at its end, so one that was below zero at the start, rose and fell
-back within the segment is not caught). A terminal
+the segment again: `simulate`; a condition is taken to have crossed when its values at the
+segment's two ends make the change of sign diffrax fires on, so one that was below zero at the
+start, rose and fell back within the segment is not caught, nor one that starts at exactly
+zero and falls). A terminal
 event (or a solver failure) ends the flight; the remaining segments are empty. Output times
 `ts` are saved from whichever segment covers them; times after a terminal event are marked
 invalid in `Trajectory.valid` and hold the final state.
@@ -238,15 +239,21 @@ def simulate(
     solver_obj = SOLVERS[solver]()
     term = diffrax.ODETerm(traced_once(_FlatField(vector_field, flat)))
 
-    def oriented(values, at_start):
-        """Each event's condition turned so that the event is a fall through zero."""
-        signs = [
-            -1.0
-            if e.direction is True
-            else (1.0 if e.direction is False else jnp.sign(at_start[k]))
-            for k, e in enumerate(events)
-        ]
-        return values * jnp.stack(signs)
+    def crossed(start, end):
+        """Whether each event's condition, from `start` at the segment's start to `end` at its
+        end, makes the change of sign diffrax fires on (`diffrax._integrate`: a fall from
+        > 0 to <= 0, a rise from <= 0 to > 0, or any change of sign), so that a segment flown
+        again from the same start fires it."""
+        out = []
+        for k, e in enumerate(events):
+            a, b = start[k], end[k]
+            if e.direction is False:
+                out.append((a > 0) & (b <= 0))
+            elif e.direction is True:
+                out.append((a <= 0) & (b > 0))
+            else:
+                out.append(jnp.sign(a) != jnp.sign(b))
+        return jnp.stack(out)
 
     def segment(carry, _):
         t_start, y, phase, t_phase, fired, done, ev_t, ev_y, ph_t, ph_y, status, mute = carry
@@ -292,14 +299,12 @@ def simulate(
             both = jax.vmap(conditions, in_axes=(0, 0, None))(
                 jnp.stack([t_begin, t_end]), _stack_rows(y, y_end), args
             )[:, user]
-            o_start, o_end = oriented(both[0], both[0]), oriented(both[1], both[0])
             hit = jnp.stack([jnp.asarray(m) for m in sol.event_mask])
-            # A fall through zero between the two ends, including one from exactly zero at
-            # the start (a flight from the ground) or to exactly zero at the end (a tie with
-            # the event found, within its root find): either would not fire in the next
-            # segment, which starts there (diffrax needs a strict sign change).
-            crossed = (o_start >= 0) & (o_end <= 0) & (o_start > o_end)
-            missed = ~mute[user] & ~hit[user] & crossed & jnp.any(hit)
+            # diffrax's own rule between the two ends: also a fall to exactly zero at the end
+            # (a tie with the event found, within its root find), which the next segment,
+            # starting there, would never fire. Never a condition that the retry could not
+            # fire (a fall from exactly zero: the retry would fly on with the others muted).
+            missed = ~mute[user] & ~hit[user] & crossed(both[0], both[1]) & jnp.any(hit)
             missed = jnp.concatenate([jnp.zeros(n_conditions - n_events, dtype=bool), missed])
             retry = jnp.any(missed) & ~done
         else:

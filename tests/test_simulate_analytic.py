@@ -571,13 +571,12 @@ def test_the_earlier_of_two_events_in_one_step_is_found_first(order):
     np.testing.assert_array_equal(np.asarray(traj.valid), np.arange(11) <= 4)
 
 
-@pytest.mark.parametrize("h0, offset", [(0.0, None), (10.0, 1e-10), (10.0, 0.0)])
+@pytest.mark.parametrize("h0, offset", [(10.0, None), (10.0, 1e-10), (10.0, 0.0)])
 def test_a_ground_impact_beside_another_event_in_its_step_is_not_lost(h0, offset):
     """A shot up at 100 m/s from h0, with another event listed before the terminal impact
-    whose crossing falls in the impact's solver step: (a) a timer 0.05 s after the impact,
-    on a flight from the ground, where the impact's condition starts at exactly 0; (b) a
-    descent through `offset` m, tied with the impact within its root find. Before, both flew
-    on underground to t1 with status ok."""
+    whose crossing falls in the impact's solver step: a timer 0.05 s after the impact, or a
+    descent through `offset` m, tied with the impact within its root find (before, for 0 m:
+    flown on underground to t1 with status ok)."""
     env = Environment.flat(G)
     body = RigidBody(10.0, [1.0, 1.0, 1.0])
     y0 = initial_state(
@@ -615,3 +614,28 @@ def test_reverse_mode_differentiates_an_event_time_by_the_event_s_own_parameter(
     assert float(jax.jit(jax.grad(t_impact))(h_g)) == pytest.approx(exact, rel=1e-9)
     forward = jax.jit(jax.jacfwd(lambda h: t_impact(h, diffrax.ForwardMode())))
     assert float(forward(h_g)) == pytest.approx(exact, rel=1e-9)
+
+
+def test_a_condition_at_exactly_zero_at_the_start_does_not_cost_the_impact():
+    """A body dropped from rest: its apogee condition (the vertical speed) starts at exactly
+    0 and falls, which diffrax never fires. The impact ends the flight (a first version of
+    the missed-crossing check flew that segment again with the impact muted, to t1)."""
+    env = Environment.flat(G)
+    body = RigidBody(10.0, [1.0, 1.0, 1.0])
+    y0 = initial_state(env, latitude=0.0, longitude=0.0, altitude=100.0, mass=10.0)
+    traj = simulate(body, env, y0, t1=40.0, events=(Apogee(), GroundImpact()))
+    assert traj.status_name() == "event" and bool(traj.events["ground_impact"].occurred)
+    assert float(traj.t_final) == pytest.approx(np.sqrt(2 * 100.0 / G), abs=1e-8)
+    # A rising and a falling timer tied at 5 s, then the impact: all three fire.
+    timers = (
+        ConditionEvent(lambda t, y, d: 5.0 - t, name="fall", direction=False),
+        ConditionEvent(lambda t, y, d: t - 5.0, name="rise", direction=True),
+    )
+    y0 = initial_state(
+        env, latitude=0.0, longitude=0.0, altitude=10.0, mass=10.0, velocity_ned=(0, 0, -100.0)
+    )
+    traj = simulate(body, env, y0, t1=40.0, events=(*timers, GroundImpact()))
+    assert traj.status_name() == "event"
+    for name in ("fall", "rise", "ground_impact"):
+        assert bool(traj.events[name].occurred), name
+    assert float(traj.events["fall"].t) == pytest.approx(5.0, abs=1e-8)
