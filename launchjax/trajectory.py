@@ -12,8 +12,9 @@ Attitude is given as 3-2-1 Euler angles (yaw psi, pitch theta, roll phi; seed eq
   (aerospace convention; the NESC check cases'). On the pad (`launch_site`): (A, 90 deg, 0)
   for the launch azimuth A.
 - `yaw_site_rad`, `pitch_site_rad`, `roll_site_rad`: the launch site's Up-East-North (EG)
-  axes, fixed to the Earth at the flight's first output point (the pad, for a flight from
-  one), as C_gb = C_ge(site) C_ei(t) C_ib(t). The first rotation is about North, the second
+  axes, fixed to the Earth at the first output row, as C_gb = C_ge(site) C_ei(t) C_ib(t):
+  the launch site when the output times start at the flight's start (the default, and
+  every scenario's grid); `downrange_m` is measured from the same point. The first rotation is about North, the second
   about the East axis so turned, the third about the body x axis. On the pad the body x
   axis is Up, so (0, 0, -A); an eastward ascent (A = 90 deg) pitching over in its plane has
   yaw_site = its tilt from the vertical towards East (pitch_site = 0, roll_site = -90 deg).
