@@ -52,7 +52,8 @@ from launchjax.montecarlo import (
 DEG = np.pi / 180.0
 
 
-def _model():
+def _model(**initial):
+    """A drag ball shot up and east; `initial`: more `initial_state` arguments."""
     env = lj.Environment.spherical()
     body = lj.RigidBody(mass=10.0, inertia=[1.0, 1.0, 1.0], aero=lj.ConstantDrag(0.3, 0.01))
     y0 = lj.initial_state(
@@ -62,6 +63,7 @@ def _model():
         altitude=2000.0,
         mass=10.0,
         velocity_ned=[0.0, 150.0, -150.0],
+        **initial,
     )
     return FlightModel(body, env, y0=y0, events=(lj.GroundImpact(),))
 
@@ -637,18 +639,8 @@ def test_the_incidence_status_is_the_same_stopped_or_not_and_its_peak_reaches_th
     """excessive_alpha means alpha_t above the limit while q-bar is above the floor, whether
     the event stops the flight (stop_on_alpha) or not; a stopped sample's max_alpha_rad is
     the limit it reached (the end of the flight counts)."""
-    env = lj.Environment.spherical()
-    body = lj.RigidBody(mass=10.0, inertia=[1.0, 1.0, 1.0], aero=lj.ConstantDrag(0.3, 0.01))
-    y0 = lj.initial_state(
-        env,
-        latitude=0.1,
-        longitude=0.2,
-        altitude=2000.0,
-        mass=10.0,
-        velocity_ned=[0.0, 150.0, -150.0],
-        euler_ned=(np.pi / 2, np.pi / 4, 0.0),
-    )  # fmt: skip  (the nose along the velocity: alpha_t grows to 2 rad as the path arcs)
-    model = FlightModel(body, env, y0=y0, events=(lj.GroundImpact(),))
+    # The nose along the velocity: alpha_t grows to 2 rad as the path arcs over.
+    model = _model(euler_ned=(np.pi / 2, np.pi / 4, 0.0))
     ts = np.linspace(0.0, 60.0, 61)
 
     def fly(**limits):
