@@ -57,7 +57,7 @@ from launchjax.guidance import AbstractGuidance
 from launchjax.launch_site import LaunchSite
 from launchjax.launch_vehicle import LaunchVehicle
 from launchjax.massprops import LinearMassProperties
-from launchjax.numerics import check_option, output_grid
+from launchjax.numerics import check_option, output_grid, safe_atan2, safe_norm
 from launchjax.simulate import Tolerance, simulate
 from launchjax.trajectory import FlightStatus, channels, peak_to_end, with_rows
 
@@ -361,14 +361,10 @@ def flight_summary(
         r_i, v_i = y_c.r_i, y_c.v_i
         el = orbit.elements(r_i, v_i, mu)
         a_eq = env.shape.ellipsoid.a
+        # atan2(r . v, |r x v|) = asin(r . v / (|r| |v|)), with finite derivatives at rest
+        # and straight up (where asin's is infinite).
         out["cutoff_flight_path_angle_inertial_rad"] = at_cutoff(
-            jnp.arcsin(
-                jnp.clip(
-                    jnp.dot(r_i, v_i) / (jnp.linalg.norm(r_i) * jnp.linalg.norm(v_i) + 1e-300),
-                    -1,
-                    1,
-                )
-            )
+            safe_atan2(jnp.dot(r_i, v_i), safe_norm(jnp.cross(r_i, v_i)))
         )
         out["orbit_semi_major_axis_m"] = at_cutoff(el["semi_major_axis_m"])
         out["orbit_eccentricity"] = at_cutoff(el["eccentricity"])

@@ -14,11 +14,15 @@ Attitude is given as 3-2-1 Euler angles (yaw psi, pitch theta, roll phi; seed eq
 - `yaw_site_rad`, `pitch_site_rad`, `roll_site_rad`: the launch site's Up-East-North (EG)
   axes, fixed to the Earth at the first output row, as C_gb = C_ge(site) C_ei(t) C_ib(t):
   the launch site when the output times start at the flight's start (the default, and
-  every scenario's grid); `downrange_m` is measured from the same point. The first rotation is about North, the second
-  about the East axis so turned, the third about the body x axis. On the pad the body x
-  axis is Up, so (0, 0, -A); an eastward ascent (A = 90 deg) pitching over in its plane has
-  yaw_site = its tilt from the vertical towards East (pitch_site = 0, roll_site = -90 deg).
-  Unlike the NED angles these do not turn with the local vertical along the flight.
+  every scenario's grid); `downrange_m` is measured from the same point. The first
+  rotation is about North, the second about the East axis so turned, the third about the
+  body x axis. On the pad the body x axis is Up, so (0, 0, -A); an eastward ascent
+  (A = 90 deg) pitching over in its plane has yaw_site = its tilt from the vertical towards
+  East (pitch_site = 0, roll_site = -90 deg). Unlike the NED angles these do not turn with
+  the local vertical along the flight.
+
+Every channel has finite derivatives where the vehicle is at rest (the norms are
+`numerics.safe_norm`).
 """
 
 from __future__ import annotations
@@ -34,7 +38,7 @@ from jaxtyping import Array, Bool, Float, Int
 from launchjax import frames, programs
 from launchjax import quaternion as quat
 from launchjax.dynamics import Diagnostics, FlightState, diagnostics
-from launchjax.numerics import safe_atan2
+from launchjax.numerics import safe_atan2, safe_norm
 from launchjax.tvc import delta_kappa_from_pitch_yaw
 
 __all__ = ["FlightStatus", "Trajectory", "channels"]
@@ -202,9 +206,9 @@ def channels(ts, ys: FlightState, diag: Diagnostics, env) -> dict[str, Array]:
         "altitude_m": diag.altitude,
         "latitude_rad": diag.latitude,
         "longitude_rad": diag.longitude,
-        "speed_earth_m_s": jnp.linalg.norm(diag.v_e, axis=-1),
-        "speed_inertial_m_s": jnp.linalg.norm(ys.v_i, axis=-1),
-        "gravity_m_s2": jnp.linalg.norm(diag.gravity_i, axis=-1),
+        "speed_earth_m_s": safe_norm(diag.v_e, axis=-1),
+        "speed_inertial_m_s": safe_norm(ys.v_i, axis=-1),
+        "gravity_m_s2": safe_norm(diag.gravity_i, axis=-1),
         "yaw_rad": psi,
         "pitch_rad": theta,
         "roll_rad": phi,
@@ -237,7 +241,7 @@ def channels(ts, ys: FlightState, diag: Diagnostics, env) -> dict[str, Array]:
         "flight_path_angle_rad": safe_atan2(-v_ned[:, 2], horizontal),
         "heading_rad": safe_atan2(v_ned[:, 1], v_ned[:, 0]),
         "downrange_m": downrange(diag.latitude, diag.longitude, env),
-        "thrust_n": jnp.linalg.norm(loads.thrust_b, axis=-1),
+        "thrust_n": safe_norm(loads.thrust_b, axis=-1),
         "gimbal_pitch_rad": loads.gimbal[:, 0],
         "gimbal_yaw_rad": loads.gimbal[:, 1],
         "gimbal_delta_rad": delta,

@@ -426,3 +426,27 @@ def test_euler_angles_relative_to_the_launch_site_frame():
     np.testing.assert_allclose(
         [ch["yaw_rad"][2], ch["pitch_rad"][2], ch["roll_rad"][2]], euler2, atol=1e-12
     )
+
+
+def test_every_channel_has_finite_derivatives_at_rest_on_the_earth():
+    """A body at rest on the rotating Earth (the pad): the derivatives of every output channel
+    w.r.t. the state are finite (before: speed_earth_m_s's norm gave NaN, and through a
+    whole-grid channel, NaN in a loss on any other row)."""
+    from launchjax.trajectory import channels
+
+    body = RigidBody(2e4, [1.0, 2.0, 3.0])
+    rest = initial_state_jit(
+        WGS84_ENV, rates_relative_to="earth", latitude=0.5, longitude=0.3, altitude=0.0,
+        mass=2e4, euler_ned=(1.0, 1.5, 0.0),
+    )  # fmt: skip
+    ys = jax.tree.map(lambda a: jnp.stack([a, a]), rest)
+    ts = jnp.array([0.0, 1.0])
+
+    def total(v_i):
+        y = eqx.tree_at(lambda s: s.v_i, ys, v_i)
+        ch = channels(ts, y, diagnostics(ts, y, body, WGS84_ENV), WGS84_ENV)
+        return {k: jnp.sum(v) for k, v in ch.items() if jnp.issubdtype(v.dtype, jnp.floating)}
+
+    grads = jax.jit(jax.jacrev(total))(ys.v_i)
+    bad = [k for k, g in grads.items() if not np.all(np.isfinite(np.asarray(g)))]
+    assert not bad, bad
