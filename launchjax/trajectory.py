@@ -35,7 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
-from launchjax import frames, programs
+from launchjax import programs
 from launchjax import quaternion as quat
 from launchjax.dynamics import Diagnostics, FlightState, diagnostics
 from launchjax.numerics import safe_atan2, safe_norm
@@ -190,7 +190,9 @@ def channels(ts, ys: FlightState, diag: Diagnostics, env) -> dict[str, Array]:
     c_nb = diag.dcm_ne @ c_ei @ diag.dcm_ib
     psi, theta, phi = quat.euler321_from_quat(quat.quat_from_dcm(c_nb))
     # The launch site's Up-East-North (EG) frame: fixed to the Earth at the first row.
-    c_ge0 = frames.DCM_GN @ env.shape.dcm_ne(diag.latitude[0], diag.longitude[0])
+    # (The first row's C_ne, its rows turned into Up = -Down, East, North: C_gn C_ne.)
+    c_ne0 = diag.dcm_ne[0]
+    c_ge0 = jnp.stack([-c_ne0[2], c_ne0[1], c_ne0[0]])
     psi_g, theta_g, phi_g = quat.euler321_from_quat(quat.quat_from_dcm(c_ge0 @ c_ei @ diag.dcm_ib))
     air, atm = diag.air, diag.atmosphere
     out = {"time_s": ts}
