@@ -37,7 +37,6 @@ import json
 import os
 import pathlib
 import platform
-import re
 import sys
 import time
 from collections.abc import Sequence
@@ -47,7 +46,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from launchjax import orbit
+from launchjax import orbit, programs
 from launchjax import quaternion as quat
 from launchjax.dispersions import DispersionSet
 from launchjax.dynamics import FlightState, diagnostics
@@ -122,24 +121,6 @@ class Limits:
 
 
 # --- the dispersed model ------------------------------------------------------------------
-
-
-def tree_digest(tree) -> str | None:
-    """SHA-256 of a PyTree's structure, static fields and array values (None when its
-    structure's repr holds an object's address, which no other process can reproduce)."""
-    leaves, treedef = jax.tree.flatten(tree)
-    text = repr(treedef)
-    if re.search(r" at 0x[0-9a-fA-F]+", text):
-        return None
-    h = hashlib.sha256(text.encode())
-    for leaf in leaves:
-        if eqx.is_array(leaf) or isinstance(leaf, np.ndarray):
-            a = np.asarray(leaf)
-            h.update(repr((a.shape, str(a.dtype))).encode())
-            h.update(np.ascontiguousarray(a).tobytes())
-        else:
-            h.update(repr(leaf).encode())
-    return h.hexdigest()
 
 
 class FlightModel(eqx.Module):
@@ -682,7 +663,7 @@ class MonteCarlo:
             "config": self.config,
             # The nominal model itself, so that a resume from Python (no file in `config`)
             # refuses a changed vehicle, environment or start as the CLI's file text does.
-            "model": tree_digest(self.model),
+            "model": programs.tree_digest(self.model),
             "seed": self.seed,
             "t1": self.t1,
             "ts": self.ts.tolist(),

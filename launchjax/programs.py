@@ -62,10 +62,11 @@ from typing import Any
 
 import equinox as eqx
 import jax
+import numpy as np
 
 from launchjax.cache import error_checks_cached
 
-__all__ = ["call", "store_dir", "program_key", "executable_file"]
+__all__ = ["call", "store_dir", "program_key", "tree_digest", "executable_file"]
 
 _SUBDIR = "programs"
 _PLAIN = (str, int, float, bool, complex, type(None))
@@ -148,6 +149,25 @@ def program_key(name: str, args: tuple, kwargs: dict) -> str | None:
     h.update(text.encode())
     h.update(repr(avals).encode())
     return h.hexdigest()[:32]
+
+
+def tree_digest(tree) -> str | None:
+    """SHA-256 of a PyTree's structure, static fields and array values: what `program_key`
+    names, with the arrays' values instead of their shapes (the Monte Carlo manifest's
+    nominal model). None when the structure's repr holds an object's address."""
+    leaves, treedef = jax.tree.flatten(tree)
+    text = repr(treedef)
+    if _ADDRESS.search(text):
+        return None
+    h = hashlib.sha256(text.encode())
+    for leaf in leaves:
+        if eqx.is_array(leaf) or isinstance(leaf, np.ndarray):
+            a = np.asarray(leaf)
+            h.update(repr((a.shape, str(a.dtype))).encode())
+            h.update(np.ascontiguousarray(a).tobytes())
+        else:
+            h.update(repr(leaf).encode())
+    return h.hexdigest()
 
 
 class _Stored:
