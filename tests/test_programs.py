@@ -50,13 +50,17 @@ def _key(scenario):
 
 def test_a_stored_program_flies_the_traced_flight_exactly(nesc):
     assert programs.store_dir() is not None  # conftest's cache
-    stored = nesc.simulate()
-    _assert_same(stored, _traced(nesc))
-    key = _key(nesc)
+    # A program of its own (no other test flies this step limit): the test workers share the
+    # session's caches, and a program that another worker put in JAX's cache first is loaded
+    # from it, whose executable is not written (`test_a_damaged_executable_...`).
+    own = dataclasses.replace(nesc, max_steps=nesc.max_steps + 7)
+    stored = own.simulate()
+    _assert_same(stored, _traced(own))
+    key = _key(own)
     assert (programs.store_dir() / f"{key}.jaxexport").is_file()
     assert (programs.store_dir() / f"{key}.out").is_file()
     assert len(list(programs.store_dir().glob(f"{key}.*.xla"))) == 1  # its executable
-    assert type(stored) is type(_traced(nesc))
+    assert type(stored) is type(_traced(own))
 
 
 def test_stored_channels_are_the_traced_ones(nesc):
