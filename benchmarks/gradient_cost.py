@@ -8,7 +8,7 @@ The workload is a tuning file (default the built-in falcon9_ft crosswind problem
 closed-loop 200 s Falcon 9 ascent with its loss terms). For each number of parameters n
 (the first n of the list below, which extends the file's own parameters with more guidance
 and controller leaves) it compiles and times, apart: the loss alone (one forward flight), the
-reverse-mode gradient (checkpointed adjoint) and the forward-mode gradient (jacfwd), and
+reverse-mode gradient (the tuner's: `launchjax.ReplayAdjoint`) and the forward-mode gradient (jacfwd), and
 reports each gradient's cost relative to the loss. One JSON line per measurement, then a
 table; peak RSS of the process after each measurement. `--smoke` (for the tests: the smallest
 run that exercises the script) times the loss alone, once, for one parameter of `SMOKE_CONFIG`

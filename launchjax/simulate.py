@@ -37,7 +37,7 @@ from launchjax.numerics import check_finite, check_option, is_concrete, require_
 from launchjax.trajectory import FlightStatus, Trajectory
 from launchjax.vehicle import AbstractVehicle
 
-__all__ = ["simulate", "Tolerance", "SOLVERS"]
+__all__ = ["simulate", "Tolerance", "SOLVERS", "ReplayAdjoint"]
 
 
 class _Solvers(Mapping):
@@ -71,6 +71,22 @@ class _Solvers(Mapping):
 SOLVERS = _Solvers()
 """Solver names accepted by `simulate` (Euler and Heun only with a fixed step `dt`), each
 mapped to its diffrax class."""
+
+
+class ReplayAdjoint(eqx.Module):
+    """Reverse mode through the solver's accepted steps, replayed backwards from their saved
+    stages (`simulate(..., adjoint=ReplayAdjoint())`; `launchjax._replay`).
+
+    The forward pass is the flight's own solve, which also keeps each accepted step's dense
+    output (its start state and stage increments). The backward pass transposes those steps
+    alone, last to first, one stage at a time: nothing of the rejected steps, the error
+    control, the event checks or the saving, which diffrax's checkpointed adjoint recomputes
+    and transposes at every step. The gradient is the same to round-off (the steps' times
+    have no derivative either way). Memory: max_steps x (stages + 2) x states x 8 bytes per
+    segment of the flight (Tsit5, a launch vehicle's 16 states: 1.2 kB per step), so it suits
+    a tight `max_steps`, as tuning has (`launchjax.tuning.Tuner` uses it for reverse mode).
+    Reverse mode only: forward mode (jvp, jacfwd) takes `diffrax.ForwardMode()`.
+    """
 
 
 class Tolerance(eqx.Module):
@@ -180,9 +196,9 @@ def simulate(
         max_steps: maximum steps per segment; reaching it gives status `max_steps`.
         jump_ts: known discontinuity times of the vector field [s] (stepped to exactly);
             only with adaptive stepping (no `dt`).
-        adjoint: diffrax adjoint for reverse-mode gradients (default (None):
-            `diffrax.RecursiveCheckpointAdjoint()`); `diffrax.ForwardMode()` for forward-mode
-            (jvp/jacfwd) use.
+        adjoint: how derivatives go through the solve: a diffrax adjoint (default (None):
+            `diffrax.RecursiveCheckpointAdjoint()`; `diffrax.ForwardMode()` for forward mode,
+            jvp/jacfwd), or `ReplayAdjoint()` (reverse mode, faster where max_steps is tight).
 
     Returns:
         A `Trajectory` with saved states, events, status and step counts.
@@ -196,7 +212,10 @@ def simulate(
 
     from launchjax import _solve as solve
 
-    if adjoint is None:
+    replay = isinstance(adjoint, ReplayAdjoint)
+    if replay:
+        from launchjax import _replay
+    elif adjoint is None:
         adjoint = diffrax.RecursiveCheckpointAdjoint()
     t0 = jnp.asarray(t0, dtype=float)
     t1 = jnp.asarray(t1, dtype=float)
@@ -234,7 +253,7 @@ def simulate(
     can_miss = n_conditions >= 2 and n_events >= 1
     user = slice(n_conditions - n_events, None)
     # Reverse mode (the checkpointed adjoint) differentiates the event times itself.
-    own_event_derivative = isinstance(adjoint, diffrax.RecursiveCheckpointAdjoint)
+    own_event_derivative = replay or isinstance(adjoint, diffrax.RecursiveCheckpointAdjoint)
     event = solve.diffrax_event(events, n_phases > 1, flat, conditions, own_event_derivative)
     solver_obj = SOLVERS[solver]()
     term = diffrax.ODETerm(traced_once(_FlatField(vector_field, flat)))
@@ -266,28 +285,38 @@ def simulate(
         # solve's t0, it reaches diffrax's clipping of steps to the jump times after it and
         # gives wrong derivatives (measured: 14 % off for the mass flow, through the tower-
         # clear and burnout events of the Falcon 9 ascent).
-        y = _at_constant_start(t_begin, y, args)
+        # (y_start is the solve's start only: a segment not taken passes y on as it came, so
+        # that a flight's end does not carry a later segment's start time t1; it did, and
+        # d y_final / d t1 came out 0 instead of f.)
+        y_start = _at_constant_start(t_begin, y, args)
         t_begin = jax.lax.stop_gradient(t_begin)
         saveat = diffrax.SaveAt(
             subs=[diffrax.SubSaveAt(ts=jnp.clip(ts, t_begin, t1)), diffrax.SubSaveAt(t1=True)]
         )
-        sol = diffrax.diffeqsolve(
-            term,
-            solver_obj,
-            t_begin,
-            t1,
-            dt0,
-            flat.flatten(y),
-            args=args,
-            saveat=saveat,
-            stepsize_controller=controller,
-            event=event,
-            max_steps=max_steps,
-            throw=False,
-            adjoint=adjoint,
-        )
-        t_end = sol.ts[1][0]
-        y_end = flat.unflatten(sol.ys[1][0])
+        if replay:
+            seg_ys, t_end, y_end, event_mask, result, n_steps = _replay.solve(
+                (flat.flatten(y_start), args, jnp.clip(ts, t_begin, t1), t1),
+                (term, solver_obj, controller, event, t_begin, dt0, max_steps),
+            )
+        else:
+            sol = diffrax.diffeqsolve(
+                term,
+                solver_obj,
+                t_begin,
+                t1,
+                dt0,
+                flat.flatten(y_start),
+                args=args,
+                saveat=saveat,
+                stepsize_controller=controller,
+                event=event,
+                max_steps=max_steps,
+                throw=False,
+                adjoint=adjoint,
+            )
+            seg_ys, t_end, y_end = sol.ys[0], sol.ts[1][0], sol.ys[1][0]
+            event_mask, result, n_steps = sol.event_mask, sol.result, sol.stats["num_steps"]
+        y_end = flat.unflatten(y_end)
         # Two conditions crossing in the solver's last step: diffrax finds the one listed
         # first (the phase end, then the events in order), even if the other crossed earlier;
         # the next segment would start past that one, which then never fires (a terminal
@@ -297,9 +326,9 @@ def simulate(
             # (One call, of both ends: each call site is a copy of the conditions' code; the
             # conditions' one trace, shared with diffrax's calls.)
             both = jax.vmap(conditions, in_axes=(0, 0, None))(
-                jnp.stack([t_begin, t_end]), _stack_rows(y, y_end), args
+                jnp.stack([t_begin, t_end]), _stack_rows(y_start, y_end), args
             )[:, user]
-            hit = jnp.stack([jnp.asarray(m) for m in sol.event_mask])
+            hit = jnp.stack([jnp.asarray(m) for m in event_mask])
             # diffrax's own rule between the two ends: also a fall to exactly zero at the end
             # (a tie with the event found, within its root find), which the next segment,
             # starting there, would never fire. Never a condition that the retry could not
@@ -310,9 +339,9 @@ def simulate(
         else:
             missed, retry = jnp.zeros_like(mute), jnp.asarray(False)
         if event and own_event_derivative:  # (diffrax's root find has none: `_at_event`)
-            triggered = jnp.stack([jnp.asarray(m) for m in sol.event_mask])
+            triggered = jnp.stack([jnp.asarray(m) for m in event_mask])
             t_end, y_end = _at_event(t_end, y_end, args, triggered, conditions)
-        masks = [jnp.asarray(m) & ~done & ~retry for m in sol.event_mask] if event else []
+        masks = [jnp.asarray(m) & ~done & ~retry for m in event_mask] if event else []
         phase_ended = masks[0] if n_phases > 1 else jnp.asarray(False)
         mask = jnp.stack(masks[n_phases > 1 :]) if n_events else jnp.zeros((0,), dtype=bool)
         ev_t = jnp.where(mask, t_end, ev_t)
@@ -328,13 +357,13 @@ def simulate(
         landed = entered & (index == next_phase)
         ph_t = jnp.where(entered, t_end, ph_t)
         ph_y = _where_rows(entered & ~landed, y_end, _where_rows(landed, y_next, ph_y))
-        seg_status = solve.status(sol.result, _all_finite(y_end))
-        ok = diffrax.is_okay(sol.result) & (seg_status != FlightStatus.nonfinite.value)
+        seg_status = solve.status(result, _all_finite(y_end))
+        ok = diffrax.is_okay(result) & (seg_status != FlightStatus.nonfinite.value)
         new_done = done | ((jnp.any(mask & terminal) | (t_end >= t1) | ~ok) & ~retry)
         status = jnp.where(done | retry, status, seg_status)
-        ys = flat.unflatten(sol.ys[0])
+        ys = flat.unflatten(seg_ys)
         taken = ~done & ~retry
-        out = (ys, t_begin, t_end, taken, phase, sol.stats["num_steps"] * ~done)
+        out = (ys, t_begin, t_end, taken, phase, n_steps * ~done)
         keep = done | retry  # (a retry starts again where this segment started)
         carry = (
             jnp.where(keep, t_start, t_end),

@@ -20,7 +20,10 @@ nominal flight, or robust ones over a batch of dispersed flights (`aggregate` = 
 `Tuner.run` minimises with any optax optimiser (default Adam with an exponentially decaying
 learning rate), records loss, gradient norm, parameters and seconds per step, and stops with
 an error naming the step and the parameter when the loss or a gradient is not finite.
-Gradients are reverse mode through diffrax's checkpointed adjoint by default, or forward
+Gradients are reverse mode by default, through the flight's accepted steps replayed
+backwards from their saved stages (`launchjax.ReplayAdjoint`: the same gradient as diffrax's
+checkpointed adjoint, to round-off, at ~3.4-4.0 x a flight on the built-in problem against
+diffrax's 4.7-4.9 x), or forward
 mode (`adjoint="forward"`: its cost grows with the number of parameters, reverse mode's
 does not; on the built-in Falcon 9 problem they cost the same at 4, and forward mode
 compiles faster).
@@ -42,6 +45,7 @@ import optax
 
 from launchjax.dispersions import resolve
 from launchjax.numerics import safe_sqrt
+from launchjax.simulate import ReplayAdjoint
 
 __all__ = [
     "Parameter",
@@ -285,8 +289,10 @@ class Tuner:
             (robust tuning, sample indices `resample` per step or fixed).
         aggregate: "mean", "mean_std" (mean + k std) or "cvar" (mean of the worst ceil(alpha n) of
             the n samples).
-        adjoint: "reverse" (checkpointed, a checkpoint per solver step: max_steps of them, so
-            the backward pass recomputes nothing; default) or "forward".
+        adjoint: "reverse" (`launchjax.ReplayAdjoint`: the accepted steps transposed from
+            their saved stages, which take max_steps x (stages + 2) x states x 8 bytes per
+            segment of each flight; default) or "forward" (jacfwd through diffrax's
+            `ForwardMode`).
     """
 
     def __init__(
@@ -352,8 +358,8 @@ class Tuner:
     def _flight_loss(self, model):
         if self.adjoint == "forward":
             adjoint = diffrax.ForwardMode()
-        else:  # a checkpoint per step: no recomputation in the backward pass
-            adjoint = diffrax.RecursiveCheckpointAdjoint(checkpoints=self.mc.max_steps)
+        else:  # the accepted steps, replayed backwards from their saved stages
+            adjoint = ReplayAdjoint()
         summary, hist = self.mc.fly(model, adjoint=adjoint)
         loss = sum(t(summary, hist) for t in self.terms)
         # A flight the campaign counts as failed (max_steps, lost control, over a limit, a

@@ -120,7 +120,7 @@ def per_term(tuner, truth):
 
 
 def test_forward_and_reverse_mode_agree(tuner, per_term):
-    """The tuner's reverse-mode gradient (checkpointed adjoint) and forward mode (jacfwd
+    """The tuner's reverse-mode gradient (`ReplayAdjoint`) and forward mode (jacfwd
     through diffrax.ForwardMode) of the same loss, away from the start."""
     v_f, j_f = per_term([0.1])
     v_r, g_r = tuner.value_and_grad([0.1])
