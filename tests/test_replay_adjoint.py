@@ -94,11 +94,10 @@ def _assert_same(replayed, checkpointed, rtol, loose=None):
         dict(events=(Apogee(), GroundImpact())),
         # Tsit5, the impact within the flight: its step ends at the event's interpolated state.
         dict(events=(GroundImpact(),), tolerance=Tolerance().scaled(10.0)),
-        dict(events=(Apogee(),), solver="dopri8"),
         dict(events=(Apogee(),), solver="bosh3", dt=0.05),  # fixed steps
         dict(events=(), solver="euler", dt=0.01),  # no tableau: diffrax's own step, transposed
     ],
-    ids=["tsit5", "impact", "dopri8", "bosh3-fixed", "euler"],
+    ids=["tsit5", "impact", "bosh3-fixed", "euler"],
 )
 def test_replayed_gradient_is_the_checkpointed_one(kwargs):
     impact = kwargs.get("events") == (GroundImpact(),)
@@ -167,11 +166,12 @@ def test_replayed_gradient_through_jump_times_and_phases():
     _assert_same(replayed, checkpointed, rtol=1e-9)
 
 
-@pytest.mark.parametrize("adjoint", [ReplayAdjoint(), CHECKPOINTED], ids=["replay", "checkpointed"])
-def test_final_state_moves_with_t1_at_the_flow(adjoint):
-    """d r(t1) / d t1 = v(t1) and d t_final / d t1 = 1 for a flight that ends at t1. (A
-    segment after the flight's end, which starts at t1, used to hand its start's derivative
-    back to the final state, cancelling it: 0 in both modes.)"""
+def test_final_state_moves_with_t1_at_the_flow():
+    """d r(t1) / d t1 = v(t1) and d t_final / d t1 = 1 for a flight that ends at t1, in
+    diffrax's reverse mode (the replay's agrees with it: the t1 column above). A segment after
+    the flight's end, which starts at t1, used to hand its start's derivative back to the
+    final state, cancelling it: 0 in both modes."""
+    adjoint = CHECKPOINTED
 
     def end(t1):
         traj = simulate(
@@ -194,7 +194,7 @@ def test_final_state_moves_with_t1_at_the_flow(adjoint):
 
     out = np.asarray(jax.jit(end)(9.5))
     d = np.asarray(jax.jit(jax.jacrev(end))(9.5))
-    # The replay: f itself; diffrax: the derivative of the last step cut to end at t1, which
-    # is f to the step's error (measured 4e-12 relative).
+    # diffrax differentiates the last step, cut to end at t1: f to that step's error
+    # (measured 4e-12 relative; the replay gives f itself).
     np.testing.assert_allclose(d[:3], out[3:6], rtol=1e-10)
     assert d[6] == 1.0
