@@ -1,14 +1,17 @@
-"""Reverse mode through a segment's accepted steps: `simulate`'s default adjoint.
+"""`ReplayAdjoint`: reverse mode through a segment's accepted steps (`launchjax.simulate`).
 
-The forward pass is diffrax's solve, with the accepted steps' ends and states saved. The
-backward pass walks those steps back, from the last to the first: each step is taken again
-from its saved state with the solver's own `step` (the same stages, so the same arithmetic to
-round-off) and transposed, and each output time's interpolation within it with it. What this
-leaves out of the backward pass is everything of the solve that has no derivative: the
+The forward pass is diffrax's solve with its dense output kept: each accepted step's start
+state and stage increments (`SaveAt(dense=True)`). The backward pass walks those steps back,
+last to first, and transposes each one stage at a time, at the stage's state rebuilt from the
+saved increments (`_step_vjp`), with the interpolations of the output times and of the end
+that fall in it. What it leaves out is everything of the solve that has no derivative: the
 rejected steps, the error estimate and step-size control (diffrax stops their gradient), the
-event checks and root find (`simulate` gives the event times their derivative itself), the
-saving. diffrax's checkpointed adjoint recomputes and transposes all of those at every step.
-The gradient is the same, to round-off: the steps' times have no derivative either way.
+event checks and root find (`simulate` gives the event times their derivative itself:
+`simulate._at_event`), the saving. diffrax's checkpointed adjoint recomputes and transposes
+all of those at every step. The gradient is the same, to round-off: the steps' times have no
+derivative either way (`tests/test_replay_adjoint.py`). Measured: the 10-parameter Falcon 9
+crosswind gradient 3.4-4.0 x its flight against 4.7-4.9 x (`docs/performance_history.md`,
+twentieth session).
 """
 
 from __future__ import annotations
@@ -90,7 +93,6 @@ def _solve_bwd(residuals, grad_obj, perturbed, diff, static):
     live = ts <= t_end
     p0 = jnp.sum(live) - 1
     zero_dyn = jax.tree.map(jnp.zeros_like, dyn_p)
-    zero_info = jax.tree.map(lambda a: jnp.zeros(a.shape[1:], a.dtype), infos)
 
     def body(carry):
         k, y_bar, dyn_bar, p, ts_bar = carry
@@ -120,7 +122,6 @@ def _solve_bwd(residuals, grad_obj, perturbed, diff, static):
         y_bar_a, d_bar = step_vjp(t_a, t_b, info, dyn_p, jnp.where(last, 0.0, y_bar), info_bar)
         return k - 1, y_bar_a, jax.tree.map(jnp.add, dyn_bar, d_bar), p, ts_bar
 
-    del zero_info
     carry = (n_acc - 1, jnp.zeros_like(y0), zero_dyn, p0, jnp.zeros_like(ts))
     _, y_bar, dyn_bar, _, ts_bar = jax.lax.while_loop(lambda c: c[0] >= 0, body, carry)
     # No step taken (t0 == t1): the outputs and the end are y0.
@@ -163,25 +164,25 @@ def _step_vjp(solver, term, dyn_rest):
 
         return generic
     n_stages = len(tableau.b_sol)
-    a = np.zeros((n_stages, n_stages))
+    a_np = np.zeros((n_stages, n_stages))
     for i, row in enumerate(tableau.a_lower, start=1):
-        a[i, : len(row)] = row
-    c = np.concatenate([[0.0], np.asarray(tableau.c)])
-    b = np.asarray(tableau.b_sol)
+        a_np[i, : len(row)] = row
+    a = jnp.asarray(a_np)
+    c = jnp.asarray(np.concatenate([[0.0], np.asarray(tableau.c)]))
+    b = jnp.asarray(tableau.b_sol)
 
     def erk(t_a, t_b, info, dyn_p, y1_bar, info_bar):
         y0, ks = info["y0"], info["k"]
         h = t_b - t_a
         y1_total = y1_bar + info_bar["y1"]
-        k_bar = jnp.asarray(b)[:, None] * y1_total[None, :] + info_bar["k"]
+        k_bar = b[:, None] * y1_total[None, :] + info_bar["k"]
         y0_bar = y1_total + info_bar["y0"]
 
         def stage(i, carry):
             k_bar, y0_bar, d_bar = carry
             l = n_stages - 1 - i
-            c_l = jnp.asarray(c)[l]
-            t_l = jnp.where(c_l == 1, t_b, t_a + c_l * h)
-            y_l = y0 + jnp.asarray(a)[l] @ ks
+            t_l = jnp.where(c[l] == 1, t_b, t_a + c[l] * h)  # (diffrax's stage times)
+            y_l = y0 + a[l] @ ks
 
             def transpose(k_bar, y0_bar, d_bar):
                 def increment(y, d):
@@ -189,7 +190,7 @@ def _step_vjp(solver, term, dyn_rest):
 
                 _, lin = jax.vjp(increment, y_l, dyn_p)
                 y_l_bar, d_l_bar = lin(k_bar[l])
-                k_bar = k_bar + jnp.asarray(a)[l][:, None] * y_l_bar[None, :]
+                k_bar = k_bar + a[l][:, None] * y_l_bar[None, :]
                 return k_bar, y0_bar + y_l_bar, jax.tree.map(jnp.add, d_bar, d_l_bar)
 
             return jax.lax.cond(
