@@ -59,7 +59,9 @@ EXPECTED = (
 
 SUITE = {
     "single_flight": ["nesc_06", "falcon9_ft", "--repeats", "20"],
-    "gradient_cost": ["--params", "10", "--modes", "loss", "reverse", "--repeats", "15"],
+    "gradient_cost": [
+        *("--params", "10", "--modes", "loss", "reverse", "checkpointed", "--repeats", "15")
+    ],
     "montecarlo_throughput": [
         *("--chunks", "256", "--repeats", "2"),
         *("--summary", "2048", "--chunk", "256", "--workers", "2"),

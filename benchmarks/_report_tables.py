@@ -151,10 +151,13 @@ def gradient_cost(records) -> list[str]:
         ("loss [ms]", ms("loss_median_s")),
         ("reverse [ms]", ms("reverse_median_s")),
         ("reverse / loss", "reverse_over_loss"),
+        ("checkpointed [ms]", ms("checkpointed_median_s")),
+        ("checkpointed / loss", "checkpointed_over_loss"),
         ("forward [ms]", ms("forward_median_s")),
         ("forward / loss", "forward_over_loss"),
         ("compile loss [s]", "loss_compile_s"),
         ("compile reverse [s]", "reverse_compile_s"),
+        ("compile checkpointed [s]", "checkpointed_compile_s"),
         ("compile forward [s]", "forward_compile_s"),
         ("peak RSS [MiB]", "peak_rss_mib"),
     ]

@@ -1,15 +1,16 @@
-"""Gradient cost: loss, reverse-mode and forward-mode gradient times vs number of parameters.
+"""Gradient cost: the loss, and its gradient by each adjoint, vs number of parameters.
 
     python -m benchmarks.gradient_cost [--config TOML] [--params 1 4 10] [--repeats N]
-        [--modes loss reverse forward]
+        [--modes loss reverse checkpointed forward]
     python -m benchmarks.gradient_cost --smoke
 
 The workload is a tuning file (default the built-in falcon9_ft crosswind problem: the
 closed-loop 200 s Falcon 9 ascent with its loss terms). For each number of parameters n
 (the first n of the list below, which extends the file's own parameters with more guidance
-and controller leaves) it compiles and times, apart: the loss alone (one forward flight), the
-reverse-mode gradient (the tuner's: `launchjax.ReplayAdjoint`) and the forward-mode gradient (jacfwd), and
-reports each gradient's cost relative to the loss. One JSON line per measurement, then a
+and controller leaves) it compiles and times, apart: the loss alone (one forward flight), and
+the gradient by the tuner's three adjoints: reverse mode (`launchjax.ReplayAdjoint`, the
+default), diffrax's checkpointed reverse mode and forward mode (jacfwd); and reports each
+gradient's cost relative to the loss. One JSON line per measurement, then a
 table; peak RSS of the process after each measurement. `--smoke` (for the tests: the smallest
 run that exercises the script) times the loss alone, once, for one parameter of `SMOKE_CONFIG`
 (the NESC 06 drag coefficient, a 30 s sphere drop): even that problem's gradients take 15-30 s
@@ -48,7 +49,8 @@ def _rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-MODES = ("loss", "reverse", "forward")
+MODES = ("loss", "reverse", "checkpointed", "forward")
+GRADIENTS = MODES[1:]
 
 
 def measure(config: str, n: int, repeats: int, modes=MODES) -> dict:
@@ -58,9 +60,7 @@ def measure(config: str, n: int, repeats: int, modes=MODES) -> dict:
     u = jnp.zeros(n)
     idx = base._indices(0)
     for mode in (m for m in MODES if m in modes):
-        tuner = Tuner(
-            base.mc, params, base.terms, adjoint="forward" if mode == "forward" else "reverse"
-        )
+        tuner = Tuner(base.mc, params, base.terms, adjoint="reverse" if mode == "loss" else mode)
         fn = tuner._loss if mode == "loss" else tuner._grad
         t_compile, compiled = compile_time(fn, u, idx)
         compiled(u, idx)
@@ -69,7 +69,7 @@ def measure(config: str, n: int, repeats: int, modes=MODES) -> dict:
         record[f"{mode}_median_s"] = timing["median_s"]
         record[f"{mode}_min_s"] = timing["min_s"]
         record[f"{mode}_max_s"] = timing["max_s"]
-    for mode in ("reverse", "forward"):
+    for mode in GRADIENTS:
         if mode in modes and "loss" in modes:
             record[f"{mode}_over_loss"] = record[f"{mode}_median_s"] / record["loss_median_s"]
     record["peak_rss_mib"] = _rss_mib()
@@ -82,7 +82,7 @@ def main(argv=None) -> None:
     parser.add_argument("--config", help=f"tuning TOML file (default {DEFAULT})")
     parser.add_argument("--params", type=int, nargs="+", help="numbers of parameters (1 4 10)")
     parser.add_argument("--repeats", type=int, help="timed calls per measurement (5)")
-    parser.add_argument("--modes", nargs="+", choices=MODES, help="what to time (all three)")
+    parser.add_argument("--modes", nargs="+", choices=MODES, help="what to time (all four)")
     parser.add_argument(
         "--smoke", action="store_true", help="SMOKE_CONFIG, 1 parameter, the loss only, once"
     )
@@ -107,19 +107,17 @@ def _table(rows: list[dict]) -> str:
         v = r.get(key)
         return f"{'-':>{width}s}" if v is None else f"{scale * v:{width}.{digits}f}"
 
-    lines = [
-        f"\n{'n':>3s} {'loss [ms]':>10s} {'reverse [ms]':>13s} {'x loss':>7s} {'forward [ms]':>13s}"
-        f" {'x loss':>7s} {'compile loss/rev/fwd [s]':>26s}"
-    ]
+    head = "".join(f" {m + ' [ms]':>18s} {'x loss':>7s}" for m in GRADIENTS)
+    lines = [f"\n{'n':>3s} {'loss [ms]':>10s}{head} {'compile ' + '/'.join(MODES) + ' [s]':>40s}"]
     for r in rows:
         compiles = "/".join(
             "-" if r.get(f"{m}_compile_s") is None else f"{r[f'{m}_compile_s']:.1f}" for m in MODES
         )
-        lines.append(
-            f"{r['n']:3d} {cell(r, 'loss_median_s', 1e3)} {cell(r, 'reverse_median_s', 1e3, 13)}"
-            f" {cell(r, 'reverse_over_loss', 1, 7, 2)} {cell(r, 'forward_median_s', 1e3, 13)}"
-            f" {cell(r, 'forward_over_loss', 1, 7, 2)} {compiles:>26s}"
+        cells = "".join(
+            f" {cell(r, f'{m}_median_s', 1e3, 18)} {cell(r, f'{m}_over_loss', 1, 7, 2)}"
+            for m in GRADIENTS
         )
+        lines.append(f"{r['n']:3d} {cell(r, 'loss_median_s', 1e3)}{cells} {compiles:>40s}")
     return "\n".join(lines)
 
 

@@ -157,7 +157,7 @@ def readme_table(records, m: dict, docs_link: str) -> list[str]:
         parts = [
             f"{mode} {fmt(get(r, ms(f'{mode}_median_s')))} ms "
             f"({fmt(r.get(f'{mode}_over_loss'))} x a flight{_minima_ratio(r, mode)})"
-            for mode in ("reverse", "forward")
+            for mode in ("reverse", "checkpointed", "forward")
             if r.get(f"{mode}_median_s") is not None
         ]
         if parts:

@@ -63,6 +63,10 @@ __all__ = [
 ]
 
 
+ADJOINTS = ("reverse", "checkpointed", "forward")
+"""How `Tuner` differentiates the flight (see `Tuner`)."""
+
+
 class TuningError(FloatingPointError):
     """A non-finite loss or gradient; the message names the step and the parameter."""
 
@@ -291,8 +295,9 @@ class Tuner:
             the n samples).
         adjoint: "reverse" (`launchjax.ReplayAdjoint`: the accepted steps transposed from
             their saved stages, which take max_steps x (stages + 2) x states x 8 bytes per
-            segment of each flight; default) or "forward" (jacfwd through diffrax's
-            `ForwardMode`).
+            segment of each flight; default), "checkpointed" (diffrax's checkpointed adjoint,
+            a checkpoint per step: the same gradient, slower, with a state's worth of
+            memory per step) or "forward" (jacfwd through diffrax's `ForwardMode`).
     """
 
     def __init__(
@@ -308,8 +313,8 @@ class Tuner:
         resample: bool = False,
         adjoint: str = "reverse",
     ):
-        if adjoint not in ("reverse", "forward"):
-            raise ValueError(f"adjoint must be 'reverse' or 'forward', got {adjoint!r}")
+        if adjoint not in ADJOINTS:
+            raise ValueError(f"adjoint must be one of {ADJOINTS}, got {adjoint!r}")
         if aggregate not in ("mean", "mean_std", "cvar"):
             raise ValueError(f"aggregate must be mean, mean_std or cvar, got {aggregate!r}")
         if samples is not None and (not isinstance(samples, int) or samples < 2):
@@ -358,6 +363,8 @@ class Tuner:
     def _flight_loss(self, model):
         if self.adjoint == "forward":
             adjoint = diffrax.ForwardMode()
+        elif self.adjoint == "checkpointed":  # no recomputation in the backward pass
+            adjoint = diffrax.RecursiveCheckpointAdjoint(checkpoints=self.mc.max_steps)
         else:  # the accepted steps, replayed backwards from their saved stages
             adjoint = ReplayAdjoint()
         summary, hist = self.mc.fly(model, adjoint=adjoint)

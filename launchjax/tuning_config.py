@@ -4,7 +4,7 @@
     [tune]        steps = 100, learning_rate = 0.05 (Adam, decaying 10x over the run),
                   samples = 0 (nominal flight; >= 2: robust over that many dispersed samples
                   of the campaign), aggregate = "mean" | "mean_std" | "cvar", k = 1,
-                  alpha = 0.1, resample = false, adjoint = "reverse" | "forward"
+                  alpha = 0.1, resample = false, adjoint = "reverse" | "checkpointed" | "forward"
     [[tune.parameter]]  path, transform = "linear" | "positive" | "bounded", scale, lo, hi
     [[tune.term]]       type = "target" (outcome, target, scale) | "limit" (outcome, limit,
                         scale, side = "upper" | "lower") | "minimize" (outcome, scale) |
@@ -120,7 +120,7 @@ def load_tuning(config) -> tuple[Tuner, dict]:
             aggregate=tune.choice("aggregate", {"mean", "mean_std", "cvar"}, "mean"),
             k=tune.get("k", 1.0),
             alpha=tune.get("alpha", 0.1, lo=0, strict_lo=True, hi=1),
-            adjoint=tune.choice("adjoint", {"reverse", "forward"}, "reverse"),
+            adjoint=tune.choice("adjoint", {"reverse", "checkpointed", "forward"}, "reverse"),
         )
         tune.used.add("resample")
         resample = tune.data.get("resample", False)

@@ -129,6 +129,16 @@ def test_forward_and_reverse_mode_agree(tuner, per_term):
     np.testing.assert_allclose(np.sum(j_f[:n], axis=0), np.asarray(g_r), rtol=1e-9)
 
 
+def test_the_replayed_and_checkpointed_reverse_modes_agree(tuner):
+    """`adjoint="checkpointed"` (diffrax's adjoint, a checkpoint per step) and the default
+    (`ReplayAdjoint`) differentiate the same steps: the same gradient to round-off."""
+    checkpointed = Tuner(tuner.mc, tuner.params, tuner.terms, adjoint="checkpointed")
+    v_c, g_c = checkpointed.value_and_grad([0.1])
+    v_r, g_r = tuner.value_and_grad([0.1])
+    assert float(v_c) == float(v_r)
+    np.testing.assert_allclose(np.asarray(g_c), np.asarray(g_r), rtol=1e-12)
+
+
 def test_every_term_gradient_matches_central_differences(per_term, truth):
     """Each kind of term (target, limit both sides, minimize, path max, path integral) on
     its own, w.r.t. a drag coefficient that moves the impact event, over a step sweep."""
