@@ -9,7 +9,10 @@ rejected steps, the error estimate and step-size control (diffrax stops their gr
 event checks and root find (`simulate` gives the event times their derivative itself:
 `simulate._at_event`), the saving. diffrax's checkpointed adjoint recomputes and transposes
 all of those at every step. The gradient is the same, to round-off: the steps' times have no
-derivative either way (`tests/test_replay_adjoint.py`). Measured: the 10-parameter Falcon 9
+derivative either way (`tests/test_replay_adjoint.py`), except w.r.t. t1: where a segment ends
+at t1, diffrax differentiates its last step's length, cut to end there, and the replay gives
+the flow's own derivative, f(t1, y(t1)); they differ by that step's error (~1e-7 relative at
+the default tolerances). Measured: the 10-parameter Falcon 9
 crosswind gradient 3.4-4.0 x its flight against 4.7-4.9 x (`docs/performance_history.md`,
 twentieth session).
 """
@@ -104,8 +107,12 @@ def _solve_bwd(residuals, grad_obj, perturbed, diff, static):
         (info_bar,) = end_lin(jnp.where(last, y_end_bar, 0.0))
 
         def out_cond(c):
+            # diffrax saves an output time in the first step that ends at or after it: past
+            # the previous step's end, which is one ulp before a jump where the step starts
+            # one ulp after it (an output at the jump is the later step's, its one-sided
+            # derivative the later side's).
             p = c[0]
-            return (p >= 0) & ((ts[jnp.maximum(p, 0)] > t_a) | (k == 0))
+            return (p >= 0) & ((ts[jnp.maximum(p, 0)] > ends[k]) | (k == 0))
 
         def out_body(c):
             p, info_bar, ts_bar = c

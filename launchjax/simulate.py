@@ -82,9 +82,11 @@ class ReplayAdjoint(eqx.Module):
     alone, last to first, one stage at a time: nothing of the rejected steps, the error
     control, the event checks or the saving, which diffrax's checkpointed adjoint recomputes
     and transposes at every step. The gradient is the same to round-off (the steps' times
-    have no derivative either way). Memory: max_steps x (stages + 2) x states x 8 bytes per
-    segment of the flight (Tsit5, a launch vehicle's 16 states: 1.2 kB per step), so it suits
-    a tight `max_steps`, as tuning has (`launchjax.tuning.Tuner` uses it for reverse mode).
+    have no derivative either way; w.r.t. t1 it is the flow's, f(t1, y(t1)), where diffrax
+    differentiates the last step cut to end there: equal to that step's error). Memory:
+    max_steps x (stages + 2) x states x 8 bytes per segment of the flight (Tsit5, a launch
+    vehicle's 16 states: 1.2 kB per step), so it suits a tight `max_steps`, as tuning has
+    (`launchjax.tuning.Tuner` uses it for reverse mode).
     Reverse mode only: forward mode (jvp, jacfwd) takes `diffrax.ForwardMode()`.
     """
 

@@ -139,12 +139,18 @@ def test_replayed_gradient_through_jump_times_and_phases():
     """The launch vehicle's flight: a pad-hold phase, the tower-clear event, the guidance's
     jump times (steps end one ulp before each and the next starts one ulp after: a stage on
     the wrong side of the kick's start gave the kick time's derivative 16 % off in a first
-    version). W.r.t. the kick time, the kick angle and the attitude loop's bandwidth."""
+    version), an engine out at 5 s, where the thrust jumps, and an output time exactly there
+    (diffrax saves it in the step after the jump: its derivative w.r.t. the output time is the
+    later side's; the replay's was the earlier side's, 3.84 against 2.32 m/s^2, in a version
+    that gave an output to the step before when it fell between the two). W.r.t. the kick
+    time, the kick angle, the attitude loop's bandwidth and that output time."""
     sc = load_scenario(builtin_scenarios()["falcon9_ft"])
-    options = sc.options() | dict(t1=20.0, ts=jnp.linspace(0.0, 20.0, 21))
-    options["tolerance"] = sc.tolerance.scaled(100.0)
+    options = sc.options() | dict(t1=20.0, tolerance=sc.tolerance.scaled(100.0))
+    del options["ts"]
     guidance = sc.vehicle.command.guidance
-    p0 = jnp.array([guidance.kick_time, guidance.kick_angle, sc.vehicle.command.omega_n.values[1]])
+    p0 = jnp.array(
+        [guidance.kick_time, guidance.kick_angle, sc.vehicle.command.omega_n.values[1], 5.0]
+    )
 
     def outputs(p, adjoint):
         vehicle = eqx.tree_at(
@@ -156,7 +162,9 @@ def test_replayed_gradient_through_jump_times_and_phases():
             sc.vehicle,
             (p[0], p[1], sc.vehicle.command.omega_n.values.at[1].set(p[2])),
         )
-        traj = simulate(vehicle, sc.env, sc.y0, adjoint=adjoint, **options)
+        vehicle = eqx.tree_at(lambda v: v.stages[0].engine_out_time, vehicle, 5.0)
+        ts = jnp.concatenate([jnp.arange(0.0, 5.0), p[3:], jnp.arange(6.0, 21.0)])
+        traj = simulate(vehicle, sc.env, sc.y0, ts=ts, adjoint=adjoint, **options)
         return jnp.concatenate([traj.ys.v_i.ravel(), traj.ys.q_ib.ravel(), traj.y_final.r_i])
 
     replayed, checkpointed = (
