@@ -25,11 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-
-def _outputs(sol):
-    """(ys at the output times, t_end, y_end, event mask, result, steps) of a segment."""
-    mask = tuple(jnp.asarray(m) for m in sol.event_mask) if sol.event_mask is not None else ()
-    return sol.ys[0], sol.ts[1][0], sol.ys[1][0], mask, sol.result, sol.stats["num_steps"]
+from launchjax._solve import segment_outputs, solve_segment
 
 
 @eqx.filter_custom_vjp
@@ -40,34 +36,14 @@ def solve(diff, static):
     interpolation and the end); `static` = (term, solver, controller, event, t0, dt0,
     max_steps), t0 a constant (`simulate` gives a segment's start time its derivative through
     the state)."""
-    return _outputs(_diffeqsolve(diff, static, record=False))
-
-
-def _diffeqsolve(diff, static, record: bool):
-    y0, args, ts, t1 = diff
-    term, solver, controller, event, t0, dt0, max_steps = static
-    subs = [diffrax.SubSaveAt(ts=ts), diffrax.SubSaveAt(t1=True)]
-    return diffrax.diffeqsolve(
-        term,
-        solver,
-        t0,
-        t1,
-        dt0,
-        y0,
-        args=args,
-        saveat=diffrax.SaveAt(subs=subs, dense=record),
-        stepsize_controller=controller,
-        event=event,
-        max_steps=max_steps,
-        throw=False,
-    )
+    return segment_outputs(solve_segment(diff, static))
 
 
 @solve.def_fwd
 def _solve_fwd(perturbed, diff, static):
     del perturbed
-    sol = _diffeqsolve(diff, static, record=True)
-    out = _outputs(sol)
+    sol = solve_segment(diff, static, dense=True)
+    out = segment_outputs(sol)
     dense = sol.interpolation
     return out, (dense.ts, dense.infos, dense.ts_size - 1, out[1], out[2])
 

@@ -203,6 +203,39 @@ def diffrax_event(events, phased: bool, flat, conditions, stopped: bool):
     )
 
 
+def solve_segment(diff, static, *, dense: bool = False, adjoint=None):
+    """diffrax's solve of one of `simulate`'s segments, saving the output times and the end.
+
+    `diff` = (y0, args, ts, t1), the inputs that can carry a derivative; `static` = (term,
+    solver, controller, event, t0, dt0, max_steps). `dense` also keeps the dense output
+    (`launchjax._replay`'s forward pass); `adjoint` is diffrax's (None: its default)."""
+    y0, args, ts, t1 = diff
+    term, solver, controller, event, t0, dt0, max_steps = static
+    return diffrax.diffeqsolve(
+        term,
+        solver,
+        t0,
+        t1,
+        dt0,
+        y0,
+        args=args,
+        saveat=diffrax.SaveAt(
+            subs=[diffrax.SubSaveAt(ts=ts), diffrax.SubSaveAt(t1=True)], dense=dense
+        ),
+        stepsize_controller=controller,
+        event=event,
+        max_steps=max_steps,
+        throw=False,
+        **({} if adjoint is None else {"adjoint": adjoint}),
+    )
+
+
+def segment_outputs(sol):
+    """(ys at the output times, t_end, y_end, event mask, result, steps) of `solve_segment`."""
+    mask = tuple(jnp.asarray(m) for m in sol.event_mask) if sol.event_mask is not None else ()
+    return sol.ys[0], sol.ts[1][0], sol.ys[1][0], mask, sol.result, sol.stats["num_steps"]
+
+
 def _stopped(tree):
     """`tree` with a stopped gradient on each array leaf (other leaves as they are)."""
     return jax.tree.map(lambda a: jax.lax.stop_gradient(a) if eqx.is_array(a) else a, tree)

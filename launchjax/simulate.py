@@ -292,32 +292,13 @@ def simulate(
         # d y_final / d t1 came out 0 instead of f.)
         y_start = _at_constant_start(t_begin, y, args)
         t_begin = jax.lax.stop_gradient(t_begin)
-        saveat = diffrax.SaveAt(
-            subs=[diffrax.SubSaveAt(ts=jnp.clip(ts, t_begin, t1)), diffrax.SubSaveAt(t1=True)]
-        )
+        diff = (flat.flatten(y_start), args, jnp.clip(ts, t_begin, t1), t1)
+        static = (term, solver_obj, controller, event, t_begin, dt0, max_steps)
         if replay:
-            seg_ys, t_end, y_end, event_mask, result, n_steps = _replay.solve(
-                (flat.flatten(y_start), args, jnp.clip(ts, t_begin, t1), t1),
-                (term, solver_obj, controller, event, t_begin, dt0, max_steps),
-            )
+            outputs = _replay.solve(diff, static)
         else:
-            sol = diffrax.diffeqsolve(
-                term,
-                solver_obj,
-                t_begin,
-                t1,
-                dt0,
-                flat.flatten(y_start),
-                args=args,
-                saveat=saveat,
-                stepsize_controller=controller,
-                event=event,
-                max_steps=max_steps,
-                throw=False,
-                adjoint=adjoint,
-            )
-            seg_ys, t_end, y_end = sol.ys[0], sol.ts[1][0], sol.ys[1][0]
-            event_mask, result, n_steps = sol.event_mask, sol.result, sol.stats["num_steps"]
+            outputs = solve.segment_outputs(solve.solve_segment(diff, static, adjoint=adjoint))
+        seg_ys, t_end, y_end, event_mask, result, n_steps = outputs
         y_end = flat.unflatten(y_end)
         # Two conditions crossing in the solver's last step: diffrax finds the one listed
         # first (the phase end, then the events in order), even if the other crossed earlier;

@@ -25,8 +25,8 @@ backwards from their saved stages (`launchjax.ReplayAdjoint`: the same gradient 
 checkpointed adjoint, to round-off, at ~3.4-4.0 x a flight on the built-in problem against
 diffrax's 4.7-4.9 x), or forward
 mode (`adjoint="forward"`: its cost grows with the number of parameters, reverse mode's
-does not; on the built-in Falcon 9 problem they cost the same at 4, and forward mode
-compiles faster).
+does not; on the built-in Falcon 9 problem it costs 12.2 against reverse mode's 9.6 ms at
+4, and compiles faster), or diffrax's checkpointed adjoint (`adjoint="checkpointed"`).
 """
 
 from __future__ import annotations

@@ -28,6 +28,7 @@ import optax
 
 from launchjax._toml import ScenarioError, Table
 from launchjax.tuning import (
+    ADJOINTS,
     Limit,
     Minimize,
     Parameter,
@@ -120,7 +121,7 @@ def load_tuning(config) -> tuple[Tuner, dict]:
             aggregate=tune.choice("aggregate", {"mean", "mean_std", "cvar"}, "mean"),
             k=tune.get("k", 1.0),
             alpha=tune.get("alpha", 0.1, lo=0, strict_lo=True, hi=1),
-            adjoint=tune.choice("adjoint", {"reverse", "checkpointed", "forward"}, "reverse"),
+            adjoint=tune.choice("adjoint", set(ADJOINTS), "reverse"),
         )
         tune.used.add("resample")
         resample = tune.data.get("resample", False)
