@@ -178,12 +178,22 @@ def diffrax_event(events, phased: bool, flat, conditions, stopped: bool):
     the reverse-mode gradient's loop over the flight's segments ran kernel by kernel, and the
     QR took compile time besides. Only for reverse mode: in forward mode diffrax still solves
     the (now zero) implicit-function system, and the zero Jacobian gives NaN.
+
+    A stopped condition still has the derivative 1 w.r.t. its time (``t - stop_gradient(t)``
+    is exactly 0 in value), so the implicit-function system diffrax's reverse mode solves is
+    never singular: its root's derivative is 0 w.r.t. everything else, as intended. With the
+    conditions wholly stopped it was 0 / 0: lineax raised "A linear solver returned non-finite"
+    under ``EQX_ON_ERROR=raise`` (equinox imported before launchjax), and under ``vmap``, where
+    the root find runs for every lane once one has an event, the lanes whose segment ended
+    without one came back NaN.
     """
 
     def make(k):
         def cond(t, y, args, **kwargs):
             if stopped:
-                t, y, args = _stopped((t, y, args))
+                t = jnp.asarray(t)
+                value = conditions(*_stopped((t, flat.unflatten(y), args)))[k]
+                return value + (t - jax.lax.stop_gradient(t))
             return conditions(t, flat.unflatten(y), args)[k]
 
         return cond

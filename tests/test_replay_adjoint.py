@@ -14,6 +14,11 @@ events, the Falcon 9 ascent's first 20 s (a pitch kick from 8 to 18 s).
 
 from __future__ import annotations
 
+import os
+import pathlib
+import subprocess
+import sys
+
 import diffrax
 import equinox as eqx
 import jax
@@ -132,6 +137,50 @@ def test_replayed_gradients_of_a_vmapped_batch_are_each_flights():
         assert float(batched[i]) == pytest.approx(float(single(cd)), rel=1e-11)
     reference = jax.jit(jax.grad(lambda cd: loss(cd, CHECKPOINTED)))(0.4)
     assert float(batched[1]) == pytest.approx(float(reference), rel=1e-11)
+
+
+VMAPPED_CHECKPOINTED = """
+import equinox, diffrax  # before launchjax: equinox's errors raise (EQX_ON_ERROR unset)
+import sys
+sys.path.insert(0, "tests")
+import jax, jax.numpy as jnp, numpy as np
+from test_replay_adjoint import CHECKPOINTED, P0, _projectile
+from launchjax.events import Apogee, GroundImpact
+# Lanes: t1 before the impact (two of them), the impact within the flight, a higher launch.
+ps = jnp.stack([P0, P0.at[4].set(13.0), P0.at[4].set(9.0), P0.at[1].set(80.0).at[4].set(13.0)])
+f = jax.jacrev(lambda p: _projectile(p, CHECKPOINTED, events=(Apogee(), GroundImpact())))
+batched = np.asarray(jax.jit(jax.vmap(f))(ps))
+single = jax.jit(f)
+for i, p in enumerate(ps):
+    own = np.asarray(single(p))
+    difference = np.max(np.abs(batched[i] - own)) / np.max(np.abs(own))
+    print(int(np.isnan(batched[i]).sum()), float(difference))
+"""
+
+
+def test_checkpointed_reverse_mode_of_a_vmapped_batch_is_each_flights_under_raising_checks():
+    """diffrax's own reverse mode (`simulate`'s default) through a vmapped batch whose lanes
+    end differently (at t1, before and after the apogee, and at the impact), in a process
+    that imported equinox before launchjax, so that equinox's runtime errors raise: each
+    lane's Jacobian is its own flight's. Before the event conditions kept their derivative
+    w.r.t. time (`_solve.diffrax_event`), diffrax's implicit derivative of its event root
+    find solved 0 / 0: here that raised ("A linear solver returned non-finite"), and with
+    errors as NaN the three lanes that did not end at an event came back all NaN."""
+    env = {k: v for k, v in os.environ.items() if k != "EQX_ON_ERROR"}
+    root = pathlib.Path(__file__).resolve().parents[1]
+    proc = subprocess.run(
+        [sys.executable, "-c", VMAPPED_CHECKPOINTED],
+        env=env,
+        cwd=root,
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    rows = [line.split() for line in proc.stdout.strip().splitlines()]
+    assert len(rows) == 4
+    for nans, difference in rows:
+        assert int(nans) == 0
+        assert float(difference) <= 1e-10
 
 
 @pytest.mark.slow  # two reverse-mode compiles of the launch vehicle's flight (~60 s)
