@@ -35,6 +35,22 @@ class SortedJumps(diffrax.ClipStepSizeController):
     case 06 0.96-1.07 against 1.29-1.69 ms.
     """
 
+    @classmethod
+    def of(cls, controller, jump_ts):
+        """`controller` clipped to `jump_ts` (1-D), sorted by `sort_by_rank`, not `jnp.sort`.
+
+        diffrax's constructor sorts with `jnp.sort`, and a flight is often inside a loop
+        itself: a Monte Carlo chunk flies its samples one after another (`jax.lax.map`),
+        each with its own jump times (a dispersed mass flow moves the burnout). That sort
+        kept XLA from compiling the chunk's loop over samples as one function, so all of a
+        sample's work outside the solver's loops (its dispersions, the solve's setup, the
+        summary) ran kernel by kernel.
+        """
+        out = cls(controller)
+        return eqx.tree_at(
+            lambda s: s.jump_ts, out, sort_by_rank(jump_ts), is_leaf=lambda x: x is None
+        )
+
     def wrap(self, direction):
         def flipped(ts):
             return None if ts is None else jnp.where(direction > 0, ts, -ts[::-1])
@@ -45,6 +61,29 @@ class SortedJumps(diffrax.ClipStepSizeController):
             (flipped(self.step_ts), flipped(self.jump_ts), self.controller.wrap(direction)),
             is_leaf=lambda x: x is None,
         )
+
+
+def sort_by_rank(x):
+    """`jnp.sort` of a short 1-D array without XLA's sort: each element goes to its rank
+    (the number of elements before it in sorted order, ties by position), by comparisons,
+    selects and sums, O(n^2) for the few jump times of a flight. The same values as
+    `jnp.sort` (NaN last, as there; -0.0 comes out as 0.0); a loop that holds it is still
+    compiled as one function (`SortedJumps.of`)."""
+    x = jnp.asarray(x)
+    n = x.shape[0]
+    # NaN sorts last in jnp.sort; comparisons with NaN are False, so compare by (isnan, x).
+    nan = jnp.isnan(x)
+    key = jnp.where(nan, 0.0, x)
+    index = jnp.arange(n)
+    a_nan, b_nan = nan[:, None], nan[None, :]
+    a, b = key[:, None], key[None, :]
+    before = jnp.where(
+        a_nan == b_nan,
+        (b < a) | ((b == a) & (index[None, :] < index[:, None])),
+        a_nan,  # b (a number) comes before a (NaN)
+    )
+    rank = jnp.sum(before, axis=1)
+    return jnp.sum(jnp.where(rank[None, :] == index[:, None], x[None, :], 0.0), axis=1)
 
 
 class BracketState(eqx.Module):

@@ -238,7 +238,7 @@ def simulate(
         if jumps.shape[0]:
             # Times outside (t0, t1) (e.g. an engine-out at +inf) are moved past t1.
             jumps = jnp.where((jumps > t0) & (jumps < t1), jumps, t1 + 1.0)
-            controller = solve.SortedJumps(controller, jump_ts=jumps)
+            controller = solve.SortedJumps.of(controller, jumps)
     else:  # a fixed step flies across the jump times (diffrax clips adaptive steps only)
         controller = diffrax.ConstantStepSize()
         dt0 = dt

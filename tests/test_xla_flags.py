@@ -144,25 +144,40 @@ def _primitives(jaxpr, inside_loop=False, found=None):
     return found
 
 
-def test_no_sort_inside_the_flight_s_loops():
+def test_no_sort_in_a_flight_or_a_monte_carlo_chunk():
     # XLA compiles a loop whole only without a sort in it (see the module): the jump times
-    # are sorted once, outside the loop over segments (`_solve.SortedJumps`).
+    # are sorted by comparisons (`_solve.sort_by_rank`), not by XLA's sort, so that neither
+    # the flight's loops nor a Monte Carlo chunk's loop over its samples (`jax.lax.map`, each
+    # sample with its own jump times) holds one (`_solve.SortedJumps.of`).
     import diffrax
     import jax
     import jax.numpy as jnp
+    import numpy as np
 
     import launchjax
     from launchjax._solve import SortedJumps as _SortedJumps
+    from launchjax._solve import sort_by_rank
     from launchjax.cli import builtin_scenarios
 
-    ts = jnp.array([3.0, 1.0, 2.0])
+    ts = jnp.array([3.0, 1.0, 2.0, 1.0, jnp.inf])
     pid = diffrax.PIDController(rtol=1e-3, atol=1e-6)
     for direction in (1, -1):
-        ours = _SortedJumps(pid, jump_ts=ts).wrap(jnp.asarray(direction)).jump_ts
+        ours = _SortedJumps.of(pid, ts).wrap(jnp.asarray(direction)).jump_ts
         theirs = diffrax.ClipStepSizeController(pid, jump_ts=ts).wrap(direction).jump_ts
         assert list(ours) == list(theirs)
+    rng = np.random.default_rng(0)
+    for n in (1, 2, 14, 33):
+        x = rng.choice([-1.0, 0.0, 2.5, 2.5, np.inf, -np.inf, np.nan], size=n)
+        assert np.array_equal(sort_by_rank(jnp.asarray(x)), np.sort(x), equal_nan=True)
+        x = rng.normal(size=n)
+        assert np.array_equal(sort_by_rank(jnp.asarray(x)), np.sort(x))
     sc = launchjax.load_scenario(builtin_scenarios()["falcon9_ft"])
     jaxpr = jax.make_jaxpr(lambda y0: launchjax.simulate(sc.vehicle, sc.env, y0, **sc.options()))
     found = _primitives(jaxpr(sc.y0).jaxpr)
+    assert ("sort", True) not in found and ("sort", False) not in found
+    assert ("scan", False) in found or ("while", False) in found
+    mc = launchjax.load_campaign("falcon9_ft")
+    chunk = jax.make_jaxpr(lambda idx: mc.over_samples(lambda i: mc.sample(mc.model, i), idx))
+    found = _primitives(chunk(jnp.zeros(2, dtype=jnp.uint32)).jaxpr)
     assert ("sort", True) not in found
     assert ("scan", False) in found or ("while", False) in found
