@@ -67,8 +67,9 @@ def sort_by_rank(x):
     """`jnp.sort` of a short 1-D array without XLA's sort: each element goes to its rank
     (the number of elements before it in sorted order, ties by position), by comparisons,
     selects and sums, O(n^2) for the few jump times of a flight. The same values as
-    `jnp.sort` (NaN last, as there; -0.0 comes out as 0.0); a loop that holds it is still
-    compiled as one function (`SortedJumps.of`)."""
+    `jnp.sort` (NaN last, as there), except that -0.0 comes out as 0.0 and a subnormal as 0.0
+    (the sum flushes it; a jump time never is one); a loop that holds it is still compiled as
+    one function (`SortedJumps.of`)."""
     x = jnp.asarray(x)
     n = x.shape[0]
     # NaN sorts last in jnp.sort; comparisons with NaN are False, so compare by (isnan, x).
