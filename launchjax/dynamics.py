@@ -77,20 +77,26 @@ def _frames(t, y: FlightState, env: Environment):
 def conditions(t, y: FlightState, env: Environment) -> Conditions:
     """The environment at the vehicle: geodetic position, atmosphere, wind, air data, gravity."""
     c_ei, omega_i, c_ib = _frames(t, y, env)
-    r_e = c_ei @ y.r_i
     v_rel_i = y.v_i - jnp.cross(omega_i, y.r_i)
-    lat, lon, h, c_ne = env.shape.geodetic_ned(r_e)
+    # What the vehicle's loads and laws use (height, the local axes, the air data) comes
+    # without the Earth's rotation angle (`Environment.local_level`); the ECEF quantities are
+    # for outputs, and XLA drops them from the solver's loop, where nothing reads them.
+    lat, h, c_ni = env.local_level(t, y.r_i)
+    r_e = c_ei @ y.r_i
+    _, lon, _, c_ne = env.shape.geodetic_ned(r_e)
     atm = env.atmosphere(h)
     wind_n = env.wind.velocity_ned(h, t)
-    v_air_b = c_ib.T @ (v_rel_i - c_ei.T @ (c_ne.T @ wind_n))
+    v_air_b = c_ib.T @ (v_rel_i - c_ni.T @ wind_n)
     w_air_b = y.w_b - c_ib.T @ omega_i
     return Conditions(
         r_e=r_e,
         v_e=c_ei @ v_rel_i,
+        v_rel_i=v_rel_i,
         latitude=lat,
         longitude=lon,
         altitude=h,
         dcm_ne=c_ne,
+        dcm_ni=c_ni,
         dcm_ei=c_ei,
         dcm_ib=c_ib,
         atmosphere=atm,
@@ -169,8 +175,8 @@ class DiagnosticsView:
             values = dict(zip(self._FRAMES, _frames(t, y, env)))
         elif name in self._GEODETIC:
             r_e = env.dcm_ei(t) @ y.r_i
-            lat, lon, h = env.shape.geodetic(r_e)
-            values = dict(r_e=r_e, latitude=lat, longitude=lon, altitude=h)
+            lat, h, _ = env.local_level(t, y.r_i)
+            values = dict(r_e=r_e, latitude=lat, longitude=env.shape.geodetic(r_e)[1], altitude=h)
         elif name in Conditions.__dataclass_fields__:
             cond = conditions(t, y, env)
             values = {f: getattr(cond, f) for f in Conditions.__dataclass_fields__}

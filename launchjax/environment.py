@@ -16,6 +16,7 @@ Omega(t) = angle0 + omega t, and C_ei = R3(Omega) maps ECI into ECEF.
 from __future__ import annotations
 
 import abc
+from typing import ClassVar
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -52,6 +53,12 @@ __all__ = [
 class AbstractEarthShape(eqx.Module):
     """Geodetic coordinates of ECEF positions and the local NED axes."""
 
+    axisymmetric: ClassVar[bool] = False
+    """Whether the shape is symmetric about the Earth's spin axis (ECEF z). Its latitude and
+    height then do not depend on the longitude, so `geodetic_ned` of an ECI position gives the
+    latitude, the height and the local axes in ECI (its longitude is the right ascension):
+    `Environment.local_level` uses it."""
+
     @abc.abstractmethod
     def geodetic(self, r_e: Float[Array, "3"]) -> tuple[Array, Array, Array]:
         """(latitude [rad], longitude [rad], height [m]) of an ECEF position [m]."""
@@ -78,6 +85,7 @@ class EllipsoidEarth(AbstractEarthShape):
     """An ellipsoid of revolution (default WGS 84) or, with f = 0, a sphere."""
 
     ellipsoid: frames.Ellipsoid = frames.WGS84
+    axisymmetric: ClassVar[bool] = True
 
     @classmethod
     def sphere(cls, radius: float = WGS84_A) -> EllipsoidEarth:
@@ -197,6 +205,24 @@ class Environment(eqx.Module):
         """C_ei(t) = R3(Omega(t)), mapping ECI-expressed vectors into ECEF."""
         return frames.dcm_ei(self.rotation_angle(t))
 
+    def local_level(self, t, r_i) -> tuple[Array, Array, Float[Array, "3 3"]]:
+        """(geodetic latitude [rad], height [m], C_ni) at the ECI position r_i [m] at time t
+        [s]; C_ni maps ECI-expressed vectors into the local North-East-Down axes.
+
+        On a shape symmetric about the spin axis (`AbstractEarthShape.axisymmetric`, the
+        ellipsoid) none of them depends on the Earth's rotation angle: they are the shape's
+        geodetic latitude, height and axes of r_i itself, computed without the angle's sine
+        and cosine, which the vector field would otherwise take at every evaluation
+        (`dynamics.conditions`). They equal the ECEF route's, C_ni = C_ne(lat, lon) C_ei, to
+        round-off. Any other shape goes through ECEF.
+        """
+        if self.shape.axisymmetric:
+            lat, _, h, c_ni = self.shape.geodetic_ned(r_i)
+            return lat, h, c_ni
+        c_ei = self.dcm_ei(t)
+        lat, _, h, c_ne = self.shape.geodetic_ned(c_ei @ r_i)
+        return lat, h, c_ne @ c_ei
+
     def omega_i(self) -> Float[Array, "3"]:
         """Earth's angular velocity vector [rad/s] (ECI = ECEF components)."""
         return jnp.stack([0.0, 0.0, jnp.asarray(self.omega, dtype=float)])
@@ -207,10 +233,12 @@ class Conditions(eqx.Module):
 
     r_e: Float[Array, "3"]  # ECEF position [m]
     v_e: Float[Array, "3"]  # Earth-relative velocity, ECEF axes [m/s]
+    v_rel_i: Float[Array, "3"]  # Earth-relative velocity, ECI axes [m/s] (= dcm_ei.T @ v_e)
     latitude: Float[Array, ""]  # geodetic [rad]
     longitude: Float[Array, ""]  # [rad]
     altitude: Float[Array, ""]  # geodetic height [m]
     dcm_ne: Float[Array, "3 3"]  # ECEF -> NED
+    dcm_ni: Float[Array, "3 3"]  # ECI -> NED (= dcm_ne @ dcm_ei)
     dcm_ei: Float[Array, "3 3"]  # ECI -> ECEF
     dcm_ib: Float[Array, "3 3"]  # body -> ECI
     atmosphere: AtmosphereState

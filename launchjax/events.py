@@ -73,7 +73,7 @@ class Apogee(AbstractEvent):
     direction: bool | None = eqx.field(static=True, default=False)
 
     def condition(self, t, y, diag):
-        return -(diag.dcm_ne @ diag.v_e)[2]
+        return -(diag.dcm_ni @ diag.v_rel_i)[2]
 
 
 class AltitudeCrossing(AbstractEvent):

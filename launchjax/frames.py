@@ -34,12 +34,15 @@ latitude beta (``tan beta = (1 - f) tan phi``), started from ``tan beta0 = a z /
     tan phi = (z + e'^2 b sin^3 beta) / (p - e^2 a cos^3 beta),   p = sqrt(x^2 + y^2)
     h = p cos phi + z sin phi - a sqrt(1 - e^2 sin^2 phi)
 
-written with (cos, sin) pairs instead of trigonometric functions. Two iterations already reach
-float64 round-off for WGS84 from -10 km to 2000 km (latitude < 3e-16 rad, height < 1e-8 m);
-the default three leave margin. There is no loop on a tolerance, so it is differentiable and
-vmappable, and the height formula is well conditioned at every latitude including the poles.
-It is exact for a sphere (f = 0). Points within ~a e^2 (43 km for WGS84) of the Earth's centre
-give finite but meaningless results.
+written with (cos, sin) pairs instead of trigonometric functions. Two iterations (the
+default) reach float64 round-off for WGS84 from -10 km to 2000 km: latitude within 2.2e-16
+rad and height within 3.7e-9 m of the geodetic point converted (the conversion's own
+round-off; one iteration leaves 2.5e-9 rad, a third changes nothing). The vector field
+converts at every evaluation, where a third iteration cost 5-10 % of the Falcon 9 vector
+field (0.60-0.62 against 0.55-0.57 us; 2-core VM, 2026-12-24). There is no loop on a
+tolerance, so it is differentiable and vmappable, and the height formula is well conditioned
+at every latitude including the poles. It is exact for a sphere (f = 0). Points within
+~a e^2 (43 km for WGS84) of the Earth's centre give finite but meaningless results.
 
 Local frames at (phi, lambda), seed eq. (2), rows Up, East, North::
 
@@ -275,7 +278,7 @@ def geodetic_to_ecef(
 
 
 def ecef_to_geodetic(
-    r_e: Vec3Like, ellipsoid: Ellipsoid = WGS84, iterations: int = 3
+    r_e: Vec3Like, ellipsoid: Ellipsoid = WGS84, iterations: int = 2
 ) -> tuple[Array, Array, Array]:
     """ECEF position -> (geodetic latitude [rad], longitude [rad], height [m]).
 
@@ -297,7 +300,7 @@ def ecef_to_geodetic(
 
 
 def ecef_to_geodetic_ned(
-    r_e: Vec3Like, ellipsoid: Ellipsoid = WGS84, iterations: int = 3
+    r_e: Vec3Like, ellipsoid: Ellipsoid = WGS84, iterations: int = 2
 ) -> tuple[Array, Array, Array, Mat33]:
     """`ecef_to_geodetic` and the local `dcm_ne` there, without trigonometric functions.
 

@@ -54,9 +54,8 @@ __all__ = [
 
 def local_axes_i(cond) -> tuple[Array, Array]:
     """(geodetic up, north) unit vectors in ECI at the vehicle."""
-    c_ie = cond.dcm_ei.T
-    c_en = cond.dcm_ne.T
-    return -(c_ie @ c_en[:, 2]), c_ie @ c_en[:, 0]
+    c_in = cond.dcm_ni.T
+    return -c_in[:, 2], c_in[:, 0]
 
 
 def commanded_dcm(d_i: Float[Array, "3"], plane_normal_i: Float[Array, "3"]) -> Array:
@@ -163,7 +162,7 @@ class GravityTurn(AbstractGuidance):
         if self.reference == "air":
             v_ref_i = cond.dcm_ib @ cond.air.v_air_b
         else:
-            v_ref_i = cond.dcm_ei.T @ cond.v_e
+            v_ref_i = cond.v_rel_i
         if self.in_plane:
             n = safe_normalize(self.plane_normal_i)
             v_ref_i = v_ref_i - (v_ref_i @ n) * n

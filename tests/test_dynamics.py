@@ -19,6 +19,7 @@ from launchjax.environment import Environment
 from launchjax.initial import initial_state
 from launchjax.massprops import AbstractMassProperties, LinearMassProperties
 from launchjax.vehicle import AbstractVehicle, Loads, RigidBody
+from launchjax.wind import DirectionalWindProfile
 
 RNG = np.random.default_rng(11)
 
@@ -450,3 +451,46 @@ def test_every_channel_has_finite_derivatives_at_rest_on_the_earth():
     grads = jax.jit(jax.jacrev(total))(ys.v_i)
     bad = [k for k, g in grads.items() if not np.all(np.isfinite(np.asarray(g)))]
     assert not bad, bad
+
+
+WIND = DirectionalWindProfile([0.0, 5e3, 2e4], [5.0, 30.0, 10.0], direction_from=4.4)
+
+
+@pytest.mark.parametrize(
+    "env",
+    [Environment.wgs84(wind=WIND, angle0=1.3), Environment.flat(g=9.8, wind=WIND)],
+    ids=["wgs84", "flat"],
+)
+def test_conditions_in_eci_equal_the_ecef_route(env):
+    """The vector field takes the height, latitude and local axes from the ECI position without
+    the Earth's rotation angle (`Environment.local_level`); they equal the ECEF route's:
+    C_ni = C_ne C_ei, v_rel_i = C_ie v_e, and latitude and height of r_e."""
+    from launchjax.dynamics import conditions
+
+    t = 4321.0
+    c_ei = np.asarray(env.dcm_ei(t))
+    r_e = np.asarray(env.shape.ecef(0.61, -1.9, 8000.0))
+    y = _state(c_ei.T @ r_e, [300.0, -150.0, 900.0], _quat([1, 2, 3], 0.7), [0.1, 0, 0], 5e4)
+    cond = jax.jit(conditions)(jnp.asarray(t), y, env)
+    lat, lon, h = env.shape.geodetic(r_e)
+    np.testing.assert_allclose([cond.latitude, cond.longitude], [lat, lon], rtol=0, atol=1e-15)
+    assert float(cond.altitude) == pytest.approx(float(h), abs=1e-8)
+    c_ne = np.asarray(env.shape.dcm_ne(lat, lon))
+    np.testing.assert_allclose(cond.dcm_ni, c_ne @ c_ei, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(cond.dcm_ne, c_ne, rtol=0, atol=1e-15)
+    v_rel_i = np.asarray(y.v_i) - np.cross(np.asarray(env.omega_i()), np.asarray(y.r_i))
+    np.testing.assert_allclose(cond.v_rel_i, v_rel_i, rtol=1e-15, atol=0)
+    np.testing.assert_allclose(cond.v_e, c_ei @ v_rel_i, rtol=1e-14, atol=1e-12)
+    # The air-relative velocity: the wind from NED through C_en and C_ie.
+    wind_i = c_ei.T @ c_ne.T @ np.asarray(env.wind.velocity_ned(h, t))
+    v_air_b = np.asarray(cond.dcm_ib).T @ (v_rel_i - wind_i)
+    np.testing.assert_allclose(cond.air.v_air_b, v_air_b, rtol=1e-14, atol=1e-12)
+    if env.shape.axisymmetric:
+        # ... and, on the ellipsoid, the air data holds no sine or cosine of the angle.
+        hlo = (
+            jax.jit(lambda t, y: conditions(t, y, env).air)
+            .lower(jnp.asarray(t), y)
+            .compile()
+            .as_text()
+        )
+        assert " sine(" not in hlo and " cosine(" not in hlo
