@@ -15,12 +15,12 @@ processes, each of which compiles the program itself: the run is timed end to en
 (`run_s`: start, import, compile and flights of the workers), and `trajectories_per_s` is
 N / (`run_s` - `compile_s`), `compile_s` being the first worker's; peak RSS is the parent's.
 That rate still pays the workers' start (a few seconds); `steady_trajectories_per_s` is the
-rate once they fly, from two more runs of N and 2 N samples (`_steady_rate`).
+rate once they fly, from the run's own chunk times (`_steady_rate`).
 Each measurement runs in a fresh Python process, so that its peak RSS
 (`resource.getrusage(...).ru_maxrss`) is its own. Prints one JSON line per measurement and a
 human table. `--smoke` (for the tests: the smallest run that exercises
 the script) flies one chunk of 4 samples of the cheapest campaign, `SMOKE_CAMPAIGN` (NESC 06
-with two dispersions), unless `--campaign` is given, and a summary run of 8 samples in
+with two dispersions), unless `--campaign` is given, and a summary run of 12 samples in
 chunks of 4 by 2 workers.
 """
 
@@ -44,7 +44,7 @@ DEFAULT_CAMPAIGN = "falcon9_ft"
 DEFAULT_CHUNKS = (1, 16, 64, 256, 1024)
 SMOKE_CAMPAIGN = str(ROOT / "benchmarks" / "data" / "nesc_06_drop.toml")
 SMOKE_CHUNKS = (4,)
-SMOKE_SUMMARY = (8, 4, 2)
+SMOKE_SUMMARY = (12, 4, 2)
 """The smoke run's summary run: samples, chunk, worker processes (the workers' path)."""
 CACHE_ENV = "LAUNCHJAX_CACHE_DIR"  # launchjax.cache.ENV_VAR (importing launchjax here: no)
 
@@ -93,35 +93,37 @@ def measure_chunk(campaign: str, chunk: int, repeats: int) -> dict:
     }
 
 
-def _timed_run(mc, n: int, chunk: int, prefix: str, workers: int) -> tuple[float, dict, int]:
-    """(wall time [s], status counts, size of the files [bytes]) of `mc.run(n, ...)` into a
-    temporary directory."""
+def _timed_run(mc, n: int, chunk: int, prefix: str, workers: int):
+    """(wall time [s], status counts, size of the files [bytes], chunks) of `mc.run(n, ...)`
+    into a temporary directory; chunks: (samples, seconds) of each, from the run's manifest."""
     with tempfile.TemporaryDirectory(prefix=prefix) as out:
         start = time.perf_counter()
         result = mc.run(n, out=out, chunk=chunk, progress=False, workers=workers)
         run_s = time.perf_counter() - start
         counts = result.status_counts()
         disk = sum(p.stat().st_size for p in pathlib.Path(out).rglob("*") if p.is_file())
-    return run_s, counts, disk
+        manifest = json.loads((pathlib.Path(out) / "manifest.json").read_text())
+    chunks = [(rec["stop"] - rec["start"], rec["seconds"]) for rec in manifest["chunks"].values()]
+    return run_s, counts, disk, chunks
 
 
-def _steady_rate(mc, n: int, chunk: int, prefix: str, workers: int) -> dict:
-    """The flights/s of `workers` worker processes once they fly, apart from their start.
+def _steady_rate(chunks, chunk: int, workers: int) -> dict:
+    """The flights/s of `workers` worker processes once they fly, from the run's own chunk
+    times (`MonteCarlo.run` records each chunk's seconds in its manifest).
 
-    Two more runs, of n and 2 n samples, whose workers find the program in the persistent
-    compilation cache that the first run filled (XLA's part of their compile; they still
-    trace and lower it). Each run's flying time is its wall time less its first worker's
-    compile, and the n samples more cost the difference: their start (spawn, import, load,
-    compile) cancels. The rate is what a long run approaches; `trajectories_per_s` of a short
-    one is lower, as its workers start, and the last chunks leave a worker idle.
+    Each worker's first chunk holds its compile, so the `workers` slowest chunks are left out
+    (a compile takes tens of seconds, a chunk of flights about one), and so is a short last
+    chunk (padded: it flies `chunk` samples and counts fewer). The others ran while the
+    workers flew side by side, each at its chunk's samples / seconds: the rate is `workers`
+    x their samples / their seconds. (It was the difference of two more runs' flying times,
+    of N and 2 N samples, each less its first worker's compile; that compile, from the
+    persistent cache, varied by seconds between runs, and the rate with it: 1872 flights/s
+    once, 4096 samples in 2.2 s, on two cores that fly ~470 each.)
     """
-    flying = []
-    for size in (n, 2 * n):
-        mc.compile_seconds.clear()
-        run_s, _, _ = _timed_run(mc, size, chunk, prefix, workers)
-        flying.append(run_s - mc.compile_seconds[chunk])
-    more = flying[1] - flying[0]  # <= 0 only when n is too small to measure (the smoke run)
-    return {"steady_run_s": flying, "steady_trajectories_per_s": n / more if more > 0 else None}
+    full = sorted(seconds for samples, seconds in chunks if samples == chunk)
+    steady = full[: max(len(full) - workers, 0)]
+    rate = workers * chunk * len(steady) / sum(steady) if steady else None
+    return {"steady_chunk_s": steady, "steady_trajectories_per_s": rate}
 
 
 def summary_run(
@@ -135,19 +137,19 @@ def summary_run(
         mc.compiled(chunk)  # run() pads a short last chunk: one program for every chunk
     rss_compiled = peak_rss_mib()
     if workers == 1:
-        run_s, counts, disk = _timed_run(mc, n, chunk, prefix, workers)
+        run_s, counts, disk, _ = _timed_run(mc, n, chunk, prefix, workers)
         compile_s, steady = mc.compile_seconds[chunk], {}
     else:
         # The workers are spawned with this environment: each imports launchjax, which
-        # switches the persistent compilation cache on there, so the runs after the first
-        # load XLA's executable from it (`_steady_rate`); patch.dict restores the variable.
+        # switches the persistent compilation cache on there; an empty one, so that they
+        # compile (patch.dict restores the variable).
         with (
             tempfile.TemporaryDirectory(prefix="launchjax-mc-bench-cache-") as cache,
             mock.patch.dict(os.environ, {CACHE_ENV: cache}),
         ):
-            run_s, counts, disk = _timed_run(mc, n, chunk, prefix, workers)
+            run_s, counts, disk, chunks = _timed_run(mc, n, chunk, prefix, workers)
             compile_s = mc.compile_seconds[chunk]
-            steady = _steady_rate(mc, n, chunk, prefix, workers)
+            steady = _steady_rate(chunks, chunk, workers)
     flying_s = run_s if workers == 1 else run_s - compile_s
     rate = n / flying_s
     return {
@@ -221,7 +223,7 @@ def main(argv=None) -> None:
     parser.add_argument(
         "--smoke",
         action="store_true",
-        help="one chunk of 4 of NESC 06 (SMOKE_CAMPAIGN), once, and 8 samples in 2 workers",
+        help="one chunk of 4 of NESC 06 (SMOKE_CAMPAIGN), once, and 12 samples in 2 workers",
     )
     parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)

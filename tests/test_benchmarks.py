@@ -97,8 +97,9 @@ def test_smoke_run_prints_valid_records(smoke, name):
             assert fields <= set(r), f"{name}: missing {fields - set(r)}"
     if name == "montecarlo_throughput":  # the workers' path: a summary run in 2 processes
         (run,) = [r for r in mine if r["what"] == "montecarlo_summary"]
-        assert run["workers"] == 2 and run["status"] == {"ok": 8}
-        assert len(run["steady_run_s"]) == 2 and "steady_trajectories_per_s" in run
+        assert run["workers"] == 2 and run["status"] == {"ok": 12}
+        # Three chunks: each worker's first (its compile) left out, the rate from the third.
+        assert len(run["steady_chunk_s"]) == 1 and run["steady_trajectories_per_s"] > 0
     if name == "single_flight":  # the second process loads the flight's stored executable
         assert all(r["warm_cache"]["executable"] == "loaded" for r in mine)
         assert all(r["cold"]["executable"] == "compiled" for r in mine)
