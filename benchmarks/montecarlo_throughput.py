@@ -20,7 +20,7 @@ Each measurement runs in a fresh Python process, so that its peak RSS
 (`resource.getrusage(...).ru_maxrss`) is its own. Prints one JSON line per measurement and a
 human table. `--smoke` (for the tests: the smallest run that exercises
 the script) flies one chunk of 4 samples of the cheapest campaign, `SMOKE_CAMPAIGN` (NESC 06
-with two dispersions), unless `--campaign` is given, and a summary run of 12 samples in
+with two dispersions), unless `--campaign` is given, and a summary run of 20 samples in
 chunks of 4 by 2 workers.
 """
 
@@ -44,7 +44,7 @@ DEFAULT_CAMPAIGN = "falcon9_ft"
 DEFAULT_CHUNKS = (1, 16, 64, 256, 1024)
 SMOKE_CAMPAIGN = str(ROOT / "benchmarks" / "data" / "nesc_06_drop.toml")
 SMOKE_CHUNKS = (4,)
-SMOKE_SUMMARY = (12, 4, 2)
+SMOKE_SUMMARY = (20, 4, 2)
 """The smoke run's summary run: samples, chunk, worker processes (the workers' path)."""
 CACHE_ENV = "LAUNCHJAX_CACHE_DIR"  # launchjax.cache.ENV_VAR (importing launchjax here: no)
 
@@ -115,14 +115,21 @@ def _steady_rate(chunks, chunk: int, workers: int) -> dict:
     (a compile takes tens of seconds, a chunk of flights about one), and so is a short last
     chunk (padded: it flies `chunk` samples and counts fewer). The others ran while the
     workers flew side by side, each at its chunk's samples / seconds: the rate is `workers`
-    x their samples / their seconds. (It was the difference of two more runs' flying times,
+    x their samples / their seconds; null with fewer of them than workers. It leaves out
+    the gaps between a worker's chunks (its results' transfer), and it is as noisy as the
+    chunks' times: within one run of 2048 samples they spread 0.57-1.10 s for chunks of 256
+    on the 2-core VM (0.56-0.68 s for one process alone), and two such runs gave 683 and
+    815 flights/s. (It was the difference of two more runs' flying times,
     of N and 2 N samples, each less its first worker's compile; that compile, from the
     persistent cache, varied by seconds between runs, and the rate with it: 1872 flights/s
     once, 4096 samples in 2.2 s, on two cores that fly ~470 each.)
     """
     full = sorted(seconds for samples, seconds in chunks if samples == chunk)
     steady = full[: max(len(full) - workers, 0)]
-    rate = workers * chunk * len(steady) / sum(steady) if steady else None
+    # Fewer such chunks than workers: some worker may have flown none of them, and they were
+    # not flown side by side (null, as in the smoke run's short runs).
+    enough = len(steady) >= workers and sum(steady) > 0
+    rate = workers * chunk * len(steady) / sum(steady) if enough else None
     return {"steady_chunk_s": steady, "steady_trajectories_per_s": rate}
 
 
@@ -223,7 +230,7 @@ def main(argv=None) -> None:
     parser.add_argument(
         "--smoke",
         action="store_true",
-        help="one chunk of 4 of NESC 06 (SMOKE_CAMPAIGN), once, and 12 samples in 2 workers",
+        help="one chunk of 4 of NESC 06 (SMOKE_CAMPAIGN), once, and 20 samples in 2 workers",
     )
     parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)

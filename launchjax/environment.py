@@ -214,7 +214,10 @@ class Environment(eqx.Module):
         geodetic latitude, height and axes of r_i itself, computed without the angle's sine
         and cosine, which the vector field would otherwise take at every evaluation
         (`dynamics.conditions`). They equal the ECEF route's, C_ni = C_ne(lat, lon) C_ei, to
-        round-off. Any other shape goes through ECEF.
+        round-off, except exactly on the spin axis (x = y = 0), where north is undefined and
+        each route takes longitude 0 in its own frame: there C_ni's East is ECI's y, where
+        `Conditions.dcm_ne` takes ECEF's (a state off the axis by 1e-9 m already has its own
+        north). Any other shape goes through ECEF.
         """
         if self.shape.axisymmetric:
             lat, _, h, c_ni = self.shape.geodetic_ned(r_i)
@@ -238,7 +241,7 @@ class Conditions(eqx.Module):
     longitude: Float[Array, ""]  # [rad]
     altitude: Float[Array, ""]  # geodetic height [m]
     dcm_ne: Float[Array, "3 3"]  # ECEF -> NED
-    dcm_ni: Float[Array, "3 3"]  # ECI -> NED (= dcm_ne @ dcm_ei)
+    dcm_ni: Float[Array, "3 3"]  # ECI -> NED (= dcm_ne @ dcm_ei off the spin axis)
     dcm_ei: Float[Array, "3 3"]  # ECI -> ECEF
     dcm_ib: Float[Array, "3 3"]  # body -> ECI
     atmosphere: AtmosphereState

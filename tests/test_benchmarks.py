@@ -97,9 +97,9 @@ def test_smoke_run_prints_valid_records(smoke, name):
             assert fields <= set(r), f"{name}: missing {fields - set(r)}"
     if name == "montecarlo_throughput":  # the workers' path: a summary run in 2 processes
         (run,) = [r for r in mine if r["what"] == "montecarlo_summary"]
-        assert run["workers"] == 2 and run["status"] == {"ok": 12}
-        # Three chunks: each worker's first (its compile) left out, the rate from the third.
-        assert len(run["steady_chunk_s"]) == 1 and run["steady_trajectories_per_s"] > 0
+        assert run["workers"] == 2 and run["status"] == {"ok": 20}
+        # Five chunks: each worker's first (its compile) left out, the rate from the others.
+        assert len(run["steady_chunk_s"]) == 3 and run["steady_trajectories_per_s"] > 0
     if name == "single_flight":  # the second process loads the flight's stored executable
         assert all(r["warm_cache"]["executable"] == "loaded" for r in mine)
         assert all(r["cold"]["executable"] == "compiled" for r in mine)
@@ -197,3 +197,19 @@ def test_default_full_and_smoke_command_lines():
     assert set(suite.SUITE) == set(suite.EXPECTED)
     with pytest.raises(SystemExit):
         suite.main(["--smoke", "--full", "--list"])
+
+
+def test_steady_rate_leaves_out_each_workers_first_chunk_and_a_short_last_one():
+    from benchmarks.montecarlo_throughput import _steady_rate
+
+    # Two workers' first chunks hold their compiles (30, 31 s); the last chunk is short.
+    chunks = [(4, 30.0), (4, 1.0), (4, 31.0), (4, 0.5), (2, 0.2)]
+    out = _steady_rate(chunks, 4, 2)
+    assert out["steady_chunk_s"] == [0.5, 1.0]
+    assert out["steady_trajectories_per_s"] == pytest.approx(2 * 8 / 1.5)
+    # Fewer such chunks than workers, or times below the manifest's 1 ms rounding: no rate.
+    assert _steady_rate(chunks[:3], 4, 2)["steady_trajectories_per_s"] is None
+    assert (
+        _steady_rate([(4, 5.0), (4, 5.1), (4, 0.0), (4, 0.0)], 4, 2)["steady_trajectories_per_s"]
+        is None
+    )

@@ -108,7 +108,9 @@ def test_models_of_your_own_are_traced_not_stored(nesc):
 
 def test_traced_arguments_take_the_caller_s_trace(nesc):
     fly = jax.jit(lambda y0: nesc.simulate(y0))  # the models are constants of this program:
-    _assert_same(fly(nesc.y0).ys, _traced(nesc).ys, rtol=1e-14)  # XLA folds them (round-off)
+    # XLA folds them: round-off, grown over the 300 output rows' integration (1.3e-14 at most,
+    # measured on the 2-core VM, 2026-12-24)
+    _assert_same(fly(nesc.y0).ys, _traced(nesc).ys, rtol=1e-13)
 
 
 def test_a_damaged_program_is_traced_again_and_replaced(nesc, monkeypatch):
