@@ -102,8 +102,8 @@ def _timed_run(mc, n: int, chunk: int, prefix: str, workers: int):
         run_s = time.perf_counter() - start
         counts = result.status_counts()
         disk = sum(p.stat().st_size for p in pathlib.Path(out).rglob("*") if p.is_file())
-        manifest = json.loads((pathlib.Path(out) / "manifest.json").read_text())
-    chunks = [(rec["stop"] - rec["start"], rec["seconds"]) for rec in manifest["chunks"].values()]
+    records = result.manifest["chunks"].values()
+    chunks = [(rec["stop"] - rec["start"], rec["seconds"]) for rec in records]
     return run_s, counts, disk, chunks
 
 
@@ -119,10 +119,10 @@ def _steady_rate(chunks, chunk: int, workers: int) -> dict:
     the gaps between a worker's chunks (its results' transfer), and it is as noisy as the
     chunks' times: within one run of 2048 samples they spread 0.57-1.10 s for chunks of 256
     on the 2-core VM (0.56-0.68 s for one process alone), and two such runs gave 683 and
-    815 flights/s. (It was the difference of two more runs' flying times,
-    of N and 2 N samples, each less its first worker's compile; that compile, from the
-    persistent cache, varied by seconds between runs, and the rate with it: 1872 flights/s
-    once, 4096 samples in 2.2 s, on two cores that fly ~470 each.)
+    815 flights/s. (It was the difference of two more runs' flying times, of N and 2 N
+    samples, each less its first worker's compile; that compile, from the persistent cache,
+    varied by seconds between runs, and the rate with it: 1872 flights/s once, 4096 samples
+    in 2.2 s, on two cores that fly ~470 each.)
     """
     full = sorted(seconds for samples, seconds in chunks if samples == chunk)
     steady = full[: max(len(full) - workers, 0)]
