@@ -102,7 +102,8 @@ class Limits:
             above alpha_qbar_floor (`events.IncidenceLimit`) rather than flying the tumble
             out: a chunk runs as long as its slowest sample, and a tumbling one is the
             slowest. The status is the same either way (a flight that starts beyond both has
-            no crossing and is flown out, then flagged by its output times).
+            no crossing and is flown out, then flagged by its output times; one flown on that
+            runs out of steps is flagged by what it flew before, not `max_steps`).
     """
 
     max_alpha: float | None = None
@@ -405,14 +406,16 @@ def _sample_status(traj, model, limits, max_alpha, max_qa):
     if "loss_of_control" in traj.events:
         lost = traj.events["loss_of_control"].occurred
         code = jnp.where((code == 0) & lost, SampleStatus.excessive_alpha, code)
+    # A flight that ran out of steps is flagged by what its flown part already shows: a
+    # lost sample flown on (stop_on_alpha off) tumbles until max_steps, and the loss of
+    # control, not the step limit, is its outcome, as with the stop.
+    open_ = (code == SampleStatus.ok) | (code == SampleStatus.max_steps)
     if limits.max_alpha is not None:
-        code = jnp.where(
-            (code == 0) & (max_alpha > limits.max_alpha), SampleStatus.excessive_alpha, code
-        )
+        exceeded = open_ & (max_alpha > limits.max_alpha)
+        code = jnp.where(exceeded, SampleStatus.excessive_alpha, code)
     if limits.max_qbar_alpha is not None:
-        code = jnp.where(
-            (code == 0) & (max_qa > limits.max_qbar_alpha), SampleStatus.excessive_qbar_alpha, code
-        )
+        exceeded = open_ & (code != SampleStatus.excessive_alpha) & (max_qa > limits.max_qbar_alpha)
+        code = jnp.where(exceeded, SampleStatus.excessive_qbar_alpha, code)
     return code
 
 

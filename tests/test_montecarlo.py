@@ -643,8 +643,10 @@ def test_the_incidence_status_is_the_same_stopped_or_not_and_its_peak_reaches_th
     model = _model(euler_ned=(np.pi / 2, np.pi / 4, 0.0))
     ts = np.linspace(0.0, 60.0, 61)
 
-    def fly(**limits):
-        mc = MonteCarlo(model, DispersionSet([]), t1=60.0, ts=ts, limits=Limits(**limits))
+    def fly(max_steps=4096, **limits):
+        mc = MonteCarlo(
+            model, DispersionSet([]), t1=60.0, ts=ts, max_steps=max_steps, limits=Limits(**limits)
+        )
         return mc.run_indices([0])
 
     # q-bar never reaches a 100 kPa floor (23.5 kPa at most): ok both ways (before: the
@@ -656,6 +658,14 @@ def test_the_incidence_status_is_the_same_stopped_or_not_and_its_peak_reaches_th
     assert c["status"][0] == SampleStatus.excessive_alpha
     assert c["event.loss_of_control_s"][0] == pytest.approx(c["t_final_s"][0])
     assert c["max_alpha_rad"][0] == pytest.approx(0.05, rel=1e-9)  # (before: 0.034)
+    # Flown on, the lost flight reaches the ground in 31 steps (39.9 s). Out of steps
+    # before (20 and 30 steps: 26.0 and 38.9 s) it was flagged max_steps, though its rows
+    # showed the loss of control (alpha_t 1.7 and 2.0 rad): it is the same outcome.
+    for steps in (20, 30):
+        c = fly(steps, max_alpha=0.05, alpha_qbar_floor=100.0, stop_on_alpha=False)
+        assert c["solver_steps"][0] == steps and c["t_final_s"][0] < 39.0
+        assert c["status"][0] == SampleStatus.excessive_alpha
+        assert c["max_alpha_rad"][0] > 1.5
 
 
 def test_replace_keeps_every_other_setting(mc):
