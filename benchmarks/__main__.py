@@ -54,6 +54,7 @@ EXPECTED = (
     "scipy_compare",
     "work_precision",
     "rocketpy_compare",
+    "campaign_costs",
 )
 """The issue's benchmark scripts, in the order the suite runs them (others found after)."""
 
@@ -73,6 +74,10 @@ SUITE = {
     "scipy_compare": ["--batches", "256", "--repeats", "5"],
     "work_precision": ["--solvers", "tsit5", "dopri8", "--scales", "1", "100", "--repeats", "2"],
     "rocketpy_compare": ["--chunks", "256", "--repeats", "2"],
+    "campaign_costs": [
+        *("--chunk", "64", "--rounds", "8", "--processes", "2"),
+        *("--variants", "no_alpha_stop", "two_outputs", "bosh3"),
+    ],
 }
 """Arguments of the default run: the numbers of the README table (each of the issue's targets
 once), 7 min 45 s measured on this 2-core machine alone, most of it XLA compilation. `--full`

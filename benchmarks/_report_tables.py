@@ -347,7 +347,43 @@ def rocketpy(records) -> list[str]:
     ]
 
 
+def campaign_costs(records) -> list[str]:
+    rows = by_what(records, "campaign_cost")
+    if not rows:
+        return []
+    columns = [
+        ("campaign", lambda r: pathlib.Path(str(r.get("campaign"))).stem),
+        ("variant", "variant"),
+        ("chunk", "chunk"),
+        ("rounds", "rounds"),
+        ("compile [s]", "compile_s"),
+        ("ms/flight", "ms_per_trajectory"),
+        ("time / as configured", "ratio_median"),
+        ("min", "ratio_min"),
+        ("max", "ratio_max"),
+        ("processes", "processes"),
+        (
+            "ms/flight per process",
+            lambda r: " / ".join(fmt(x) for x in r.get("process_ms_per_trajectory") or []),
+        ),
+        ("steps", "solver_steps_mean"),
+        ("ok", "ok"),
+        ("samples", "samples"),
+        ("what", "description"),
+    ]
+    return [
+        "## What the parts of a campaign cost",
+        "",
+        "`benchmarks/campaign_costs.py`: the campaign and variants of it with one thing "
+        "changed, flown in one process in alternating rounds of the same chunks; the ratio "
+        "is a variant's time over the campaign's in the same round (median over the rounds).",
+        "",
+        *table(rows, columns),
+    ]
+
+
 KNOWN = {
+    "campaign_cost",
     "work_precision",
     "work_precision_reference",
     "rocketpy_agreement",
@@ -387,5 +423,6 @@ SECTIONS = (
     scipy_compare,
     work_precision,
     rocketpy,
+    campaign_costs,
     others,
 )

@@ -200,6 +200,17 @@ def readme_table(records, m: dict, docs_link: str) -> list[str]:
                 f"{fmt(r.get('montecarlo'))} x its serial Monte Carlo's",
             )
         )
+    costs = [r for r in by_what(records, "campaign_cost") if r.get("variant") != "as_configured"]
+    if costs:
+        campaign = pathlib.Path(str(costs[0].get("campaign"))).stem
+        parts = [f"{r['description']} {fmt(r.get('ratio_median'))} x" for r in costs]
+        rows.append(
+            (
+                f"parts of a Monte Carlo flight, {campaign}",
+                "time against the campaign as configured (paired, chunks of "
+                f"{costs[0].get('chunk')}): " + "; ".join(parts),
+            )
+        )
     lines = [
         f"Measured {m['date']} on {describe_machine(m)}; {describe_versions(m)}. "
         f"`python -m benchmarks` regenerates this table and [the full tables]({docs_link}).",

@@ -43,6 +43,7 @@ REQUIRED = {
         {"chunk", "compile_s", "trajectories_per_s", "peak_rss_mib"},
     ),
     "scaling": ("scaling_batch", {"batch", "trajectories_per_s", "peak_rss_mib", "scenario"}),
+    "campaign_costs": ("campaign_cost", {"variant", "compile_s", "ratio_median", "chunk"}),
 }
 """Fields the report reads, per script (other scripts: `what` and `machine` only)."""
 
@@ -100,6 +101,13 @@ def test_smoke_run_prints_valid_records(smoke, name):
         assert run["workers"] == 2 and run["status"] == {"ok": 20}
         # Five chunks: each worker's first (its compile) left out, the rate from the others.
         assert len(run["steady_chunk_s"]) == 3 and run["steady_trajectories_per_s"] > 0
+    if name == "campaign_costs":  # the reference and one variant, the same samples flown
+        ref, other = [r for r in mine if r["what"] == "campaign_cost"]
+        assert (ref["variant"], other["variant"]) == ("as_configured", "two_outputs")
+        assert ref["ratio_median"] == 1.0 and other["ratio_median"] > 0
+        # 2 processes x 2 rounds x 4 samples, each process's own median too
+        assert ref["ok"] == other["ok"] == ref["samples"] == 16
+        assert len(ref["process_ms_per_trajectory"]) == ref["processes"] == 2
     if name == "single_flight":  # the second process loads the flight's stored executable
         assert all(r["warm_cache"]["executable"] == "loaded" for r in mine)
         assert all(r["cold"]["executable"] == "compiled" for r in mine)
@@ -213,3 +221,29 @@ def test_steady_rate_leaves_out_each_workers_first_chunk_and_a_short_last_one():
         _steady_rate([(4, 5.0), (4, 5.1), (4, 0.0), (4, 0.0)], 4, 2)["steady_trajectories_per_s"]
         is None
     )
+
+
+def test_campaign_cost_variants_change_one_thing_each():
+    import launchjax
+    from benchmarks.campaign_costs import ALL_VARIANTS, variant
+    from benchmarks.montecarlo_throughput import SMOKE_CAMPAIGN
+
+    falcon = launchjax.load_campaign("falcon9_ft")
+    assert variant(falcon, "as_configured")[0] is falcon
+    stop, _ = variant(falcon, "no_alpha_stop")
+    assert falcon.limits.stop_on_alpha and not stop.limits.stop_on_alpha
+    assert stop.limits.max_alpha == falcon.limits.max_alpha
+    events, text = variant(falcon, "no_extra_events")
+    assert [e.name for e in events.model.events] == ["ground_impact"] and "tower_clear" in text
+    rows, _ = variant(falcon, "two_outputs")
+    assert rows.ts.tolist() == [falcon.ts[0], falcon.ts[-1]]
+    assert variant(falcon, "bosh3")[0].solver == "bosh3"
+    looser = variant(falcon, "tolerance_x10")[0].tolerance
+    assert looser.velocity == pytest.approx(10 * falcon.tolerance.velocity)
+    # The NESC 06 drop has no loss-of-control stop and no non-terminal event: nothing to
+    # leave out.
+    drop = launchjax.load_campaign(SMOKE_CAMPAIGN)
+    assert variant(drop, "no_alpha_stop") is None and variant(drop, "no_extra_events") is None
+    assert set(ALL_VARIANTS) >= {"as_configured", "two_outputs"}
+    with pytest.raises(ValueError, match="unknown variant"):
+        variant(falcon, "faster")
