@@ -23,15 +23,16 @@ the others load the programs from a persistent cache they share), then flies the
 in each round every variant flies the same chunk of samples (a new chunk each round) in
 alternating order, and its `ratio` is its time over the reference's in that round (median,
 min and max over all rounds of all processes). The host's drift falls on both sides of each
-pair. Separate processes because one program runs at a speed of its own in each process, as
-if by where its code and buffers land: the same executable, loaded from the cache into six
-fresh processes one after another, flew a chunk in 1.93-2.49 ms per flight (minima), each
-process steady within itself; a single process's pair of programs can be 10-30 % apart
-that way (`docs/performance_history.md`, twenty-third session). `process_ms_per_trajectory`
-shows that spread. A variant changes what the campaign computes, so only the as-configured
-numbers are the campaign's; the others say what a part costs. One JSON line per variant,
-then a table. `--smoke` flies NESC 06 drops (the cheapest campaign,
-`montecarlo_throughput.SMOKE_CAMPAIGN`): chunks of 4, two rounds, two processes.
+pair. Several processes because two programs compared in one process can still come out
+10-30 % off, and separate processes differ more than rounds within one: the campaign and a
+variant of it flew interleaved rounds 28 % apart in one process and 8 % apart the other way
+in the next, and one executable, loaded into six fresh processes in a row, flew a chunk at
+1.93-2.49 ms per flight, each process steady within itself (`docs/performance_history.md`,
+twenty-third session); `process_ms_per_trajectory` shows the spread. A variant changes
+what the campaign computes, so only the as-configured numbers are the campaign's; the others
+say what a part costs. One JSON line per variant, then a table. `--smoke` flies NESC 06
+drops (the cheapest campaign, `montecarlo_throughput.SMOKE_CAMPAIGN`): chunks of 4, two
+rounds, two processes.
 """
 
 from __future__ import annotations
