@@ -375,8 +375,9 @@ def campaign_costs(records) -> list[str]:
         "## What the parts of a campaign cost",
         "",
         "`benchmarks/campaign_costs.py`: the campaign and variants of it with one thing "
-        "changed, flown in one process in alternating rounds of the same chunks; the ratio "
-        "is a variant's time over the campaign's in the same round (median over the rounds).",
+        "changed, flown in alternating rounds of the same chunks in several fresh processes; "
+        "the ratio is a variant's time over the campaign's in the same round (median over "
+        "all rounds).",
         "",
         *table(rows, columns),
     ]
