@@ -76,7 +76,7 @@ class SampleStatus(enum.IntEnum):
     """Per-sample outcome; only `ok` samples enter the statistics."""
 
     ok = 0
-    max_steps = 1  # the solver hit max_steps
+    max_steps = 1  # the solver hit max_steps (and the rows flown show no exceedance, 5 or 6)
     solver_failed = 2  # another solver failure
     nonfinite = 3  # NaN/inf in the state or in a dispersed model number
     ground_impact = 4  # hit the ground (a failure for launch vehicles)
