@@ -1,18 +1,25 @@
-"""Shared helpers of the benchmark scripts: machine record, timing, JSON lines."""
+"""Shared helpers of the benchmark scripts: machine record, timing, JSON lines, child
+processes. JAX is imported by the helpers that need it, so that a script's parent process can
+start its measuring children without making a JAX client itself."""
 
 from __future__ import annotations
 
 import json
 import os
+import pathlib
 import platform
 import statistics
+import subprocess
+import sys
 import time
 
-import jax
+ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
 def machine() -> dict:
     """What the numbers were measured on."""
+    import jax
+
     return {
         "machine": platform.machine(),
         "processor": platform.processor() or platform.machine(),
@@ -25,6 +32,8 @@ def machine() -> dict:
 
 def time_calls(fn, *args, repeats: int = 20) -> dict:
     """Median/min/max wall time [s] of `fn(*args)` (blocked until ready) over `repeats`."""
+    import jax
+
     samples = []
     for _ in range(repeats):
         start = time.perf_counter()
@@ -48,3 +57,14 @@ def compile_time(jitted, *args) -> tuple[float, object]:
 def emit(record: dict) -> None:
     """Print one machine-readable JSON line."""
     print(json.dumps(record | {"machine": machine()}), flush=True)
+
+
+def child_stdout(script: str, payload, env: dict | None = None) -> str:
+    """Standard output of ``python -m benchmarks.SCRIPT --child JSON`` (`payload` as JSON) in a
+    fresh interpreter at the repository root, with `env` added to this process's
+    environment; raises if it fails. Each script's `--child` runs one measurement there."""
+    cmd = [sys.executable, "-m", f"benchmarks.{script}", "--child", json.dumps(payload)]
+    proc = subprocess.run(
+        cmd, cwd=ROOT, env=os.environ | (env or {}), stdout=subprocess.PIPE, text=True, check=True
+    )
+    return proc.stdout

@@ -40,19 +40,14 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
-import pathlib
 import statistics
-import subprocess
-import sys
 import tempfile
 import time
 
 import numpy as np
 
+from benchmarks._common import child_stdout, emit
 from benchmarks.montecarlo_throughput import CACHE_ENV, SMOKE_CAMPAIGN
-
-ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 DEFAULT_CAMPAIGN = "falcon9_ft"
 DEFAULT_VARIANTS = ("no_alpha_stop", "no_extra_events", "two_outputs", "bosh3")
@@ -128,8 +123,9 @@ def measure(campaign: str, chunk: int, rounds: int, names, processes: int) -> li
     cache): compile time, chunk times, paired ratios over all rounds."""
     spec = {"campaign": campaign, "chunk": chunk, "rounds": rounds, "names": list(names)}
     with tempfile.TemporaryDirectory(prefix="launchjax-campaign-costs-") as cache:
-        env = os.environ | {CACHE_ENV: cache}
-        per_process = [_in_child(spec, env) for _ in range(processes)]
+        runs = [child_stdout("campaign_costs", spec, {CACHE_ENV: cache}) for _ in range(processes)]
+    # each child's `fly_rounds`, its last line
+    per_process = [json.loads(out.strip().splitlines()[-1]) for out in runs]
     reference = [np.array(p["as_configured"]["s"]) for p in per_process]
     records = []
     for name, first in per_process[0].items():
@@ -170,13 +166,6 @@ def measure(campaign: str, chunk: int, rounds: int, names, processes: int) -> li
     return records
 
 
-def _in_child(spec: dict, env: dict) -> dict:
-    """`fly_rounds(**spec)` in a fresh interpreter (its own memory layout for every program)."""
-    cmd = [sys.executable, "-m", "benchmarks.campaign_costs", "--child", json.dumps(spec)]
-    proc = subprocess.run(cmd, cwd=ROOT, stdout=subprocess.PIPE, text=True, check=True, env=env)
-    return json.loads(proc.stdout.strip().splitlines()[-1])
-
-
 def _table(records: list[dict]) -> str:
     head = f"{'variant':16s} {'compile [s]':>11s} {'ms/flight':>9s} {'ratio':>7s} {'range':>13s} "
     lines = [head + f"{'steps':>7s} {'ok':>9s}  {'ms/flight per process':22s} what"]
@@ -215,8 +204,6 @@ def main(argv=None) -> None:
         args.variants = list(SMOKE_VARIANTS)
     if min(args.chunk, args.rounds, args.processes) < 1:
         parser.error("--chunk, --rounds and --processes must be positive")
-    from benchmarks._common import emit  # (imports JAX: not in the parent before its children)
-
     records = measure(args.campaign, args.chunk, args.rounds, args.variants, args.processes)
     for r in records:
         emit(r)

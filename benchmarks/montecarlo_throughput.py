@@ -31,13 +31,14 @@ import json
 import os
 import pathlib
 import resource
-import subprocess
 import sys
 import tempfile
 import time
 from unittest import mock
 
 import numpy as np
+
+from benchmarks._common import child_stdout, emit, time_calls
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DEFAULT_CAMPAIGN = "falcon9_ft"
@@ -65,8 +66,6 @@ def _load(campaign: str):
 
 def measure_chunk(campaign: str, chunk: int, repeats: int) -> dict:
     """Compile time and warm run time of one chunk of `chunk` samples (0..chunk-1)."""
-    from benchmarks._common import time_calls  # imports jax: in the measuring process only
-
     mc, rss_loaded = _load(campaign)
     mc.compiled(chunk)
     rss_compiled = peak_rss_mib()
@@ -190,9 +189,7 @@ def measure_summary(campaign: str, n: int, chunk: int, workers: int = 1) -> dict
 
 def _in_child(spec: dict) -> dict:
     """Run one measurement in a fresh interpreter (own peak RSS); returns its record."""
-    cmd = [sys.executable, "-m", "benchmarks.montecarlo_throughput", "--child", json.dumps(spec)]
-    proc = subprocess.run(cmd, cwd=ROOT, stdout=subprocess.PIPE, text=True, check=True)
-    line = proc.stdout.strip().splitlines()[-1]
+    line = child_stdout("montecarlo_throughput", spec).strip().splitlines()[-1]
     print(line, flush=True)
     return json.loads(line)
 
@@ -241,8 +238,6 @@ def main(argv=None) -> None:
     if min(sizes) < 1:
         parser.error("chunk sizes, --chunk, --repeats, --summary(-only), --workers must be >= 1")
     if args.child:
-        from benchmarks._common import emit
-
         spec = json.loads(args.child)
         kind = spec.pop("kind")
         emit(measure_chunk(**spec) if kind == "chunk" else measure_summary(**spec))

@@ -28,16 +28,12 @@ from __future__ import annotations
 import argparse
 import json
 import pathlib
-import subprocess
-import sys
 import tempfile
 
 import numpy as np
 
-from benchmarks._common import emit, time_calls
+from benchmarks._common import child_stdout, emit, time_calls
 from benchmarks.montecarlo_throughput import peak_rss_mib, summary_run
-
-ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 NESC06_CAMPAIGN = """\
 title = "NESC 06 dropped sphere: drag coefficient and east velocity dispersed (benchmark)"
@@ -127,9 +123,7 @@ def _child(specs: list[dict]) -> None:
 
 def _run(specs: list[dict]) -> list[dict]:
     """Run `specs` in one fresh interpreter; its JSON records."""
-    cmd = [sys.executable, "-m", "benchmarks.scaling", "--child", json.dumps(specs)]
-    proc = subprocess.run(cmd, cwd=ROOT, stdout=subprocess.PIPE, text=True, check=True)
-    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("{")]
+    lines = [ln for ln in child_stdout("scaling", specs).splitlines() if ln.startswith("{")]
     for line in lines:
         print(line, flush=True)
     return [json.loads(line) for line in lines]

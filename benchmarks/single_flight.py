@@ -38,10 +38,10 @@ import argparse
 import json
 import os
 import pathlib
-import subprocess
-import sys
 import tempfile
 import time
+
+from benchmarks._common import child_stdout
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DEFAULT_SCENARIOS = ("nesc_01", "nesc_03", "nesc_06", "falcon9_ft")
@@ -177,11 +177,7 @@ def measure_process(name: str, repeats: int, count: bool, launched: float) -> di
 
 def _child(spec: dict, env: dict) -> dict:
     """Run `measure_process(**spec)` in a fresh interpreter with `env` added; its record."""
-    cmd = [sys.executable, "-m", "benchmarks.single_flight", "--child", json.dumps(spec)]
-    proc = subprocess.run(
-        cmd, cwd=ROOT, env=os.environ | env, stdout=subprocess.PIPE, text=True, check=True
-    )
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+    return json.loads(child_stdout("single_flight", spec, env).strip().splitlines()[-1])
 
 
 def measure(name: str, repeats: int, cache_check: bool = True, count: bool = True) -> dict:
