@@ -61,7 +61,8 @@ EXPECTED = (
 SUITE = {
     "single_flight": ["nesc_06", "falcon9_ft", "--repeats", "20"],
     "gradient_cost": [
-        *("--params", "10", "--modes", "loss", "reverse", "checkpointed", "--repeats", "15")
+        *("--params", "10", "--modes", "loss", "reverse", "checkpointed"),
+        *("--repeats", "10", "--processes", "3"),
     ],
     "montecarlo_throughput": [
         *("--chunks", "256", "--repeats", "2"),

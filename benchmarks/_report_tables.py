@@ -230,7 +230,7 @@ def scaling(records) -> list[str]:
 
 
 def scipy_compare(records) -> list[str]:
-    kinds = ("launchjax_single", "scipy", "launchjax_vmap")
+    kinds = ("launchjax_single", "scipy", "launchjax_vmap", "launchjax_map")
     rows = by_what(records, *(f"scipy_compare_{k}" for k in kinds))
     ratios = by_what(records, "scipy_compare_ratio")
     if not rows and not ratios:
@@ -264,7 +264,9 @@ def scipy_compare(records) -> list[str]:
         "## Against SciPy",
         "",
         "`benchmarks/scipy_compare.py`: the same vector field integrated by "
-        "`scipy.integrate.solve_ivp` per flight, and by launchjax single and vmapped.",
+        "`scipy.integrate.solve_ivp` per flight, and by launchjax single and batched "
+        "(`vmap`: in lockstep; `map`: one after another in one program, as a Monte Carlo "
+        "chunk).",
         "",
         *table(rows, columns),
         *table(ratio_rows, ratio_columns),

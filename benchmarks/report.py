@@ -227,6 +227,7 @@ BATCHED = {
     "scaling_batch": ("batch", "scenario"),
     "launchjax_montecarlo": ("chunk", "scenario"),  # rocketpy_compare's launchjax side
     "scipy_compare_launchjax_vmap": ("batch", "scenario"),
+    "scipy_compare_launchjax_map": ("batch", "scenario"),
     "montecarlo_chunk": ("chunk", "campaign"),
 }
 """launchjax's batched throughput records, best source first: a (scenario, batching) is taken

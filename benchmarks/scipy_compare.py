@@ -1,5 +1,5 @@
 """Against SciPy: the launchjax vector field integrated by `scipy.integrate.solve_ivp`, per flight,
-versus launchjax's own solve, single and vmapped: trajectories per second and their ratio.
+versus launchjax's own solve, single and batched: trajectories per second and their ratio.
 
     python -m benchmarks.scipy_compare [SCENARIO ...] [--batches 16 64 256] [--repeats N]
     python -m benchmarks.scipy_compare --smoke
@@ -15,8 +15,14 @@ absolute `atol` vector with rtol = 100 eps (SciPy's floor): SciPy's step accepta
 error / (atol + rtol |y|), is then launchjax's RMS of error / tolerance.
 
 launchjax side: the scenario's own solver (default Tsit5) and tolerance, one warm flight
-(`jax.jit(scenario.simulate)`) and `jax.vmap` over a batch of initial states whose inertial
-velocity is dispersed (uniform +- 1 m/s per component), compiled per batch size.
+(`jax.jit(scenario.simulate)`), and a batch of initial states whose inertial velocity is
+dispersed (uniform +- 1 m/s per component) flown two ways, each compiled per batch size:
+`jax.vmap` (the flights in lockstep, every one as many steps as the slowest and both sides of
+every branch) and `jax.lax.map` (one after another inside one compiled program, each with its
+own steps: how a Monte Carlo chunk flies its samples, `MonteCarlo(batching="map")`, the
+default). On a CPU the map is the faster (the Falcon 9 ascent at a batch of 256 on the 2-core
+VM, twenty-fourth session: 350 against 471 flights/s); the ratio's `best_batched` is the
+faster of the two.
 
 Fairness: each solver's final state is compared with a reference (launchjax at 1e-3 x the
 scenario's tolerance) and with launchjax at the scenario's tolerance, so the speeds are those
@@ -230,8 +236,12 @@ def measure(name: str, batches, repeats: int) -> list[dict]:
     rows = [base | single]
     flight = SciPyFlight(s)
     rows += [base | _scipy(flight, method, repeats, traj, ref) for method in METHODS]
-    vmapped = jax.jit(jax.vmap(lambda y0: s.simulate(y0)))
-    rows += [base | _launchjax_vmap(s, vmapped, batch, repeats) for batch in batches]
+    batched = {
+        "vmap": jax.jit(jax.vmap(lambda y0: s.simulate(y0))),
+        "map": jax.jit(lambda ys: jax.lax.map(s.simulate, ys)),
+    }
+    for batching, fn in batched.items():
+        rows += [base | _launchjax_batch(s, fn, batch, repeats, batching) for batch in batches]
     rows.append(_ratios(name, rows))
     return rows
 
@@ -300,15 +310,17 @@ def _scipy(flight: SciPyFlight, method: str, repeats: int, traj, ref) -> dict:
     }
 
 
-def _launchjax_vmap(s, vmapped, batch: int, repeats: int) -> dict:
-    """One batch of `batch` dispersed flights, compiled for its size."""
+def _launchjax_batch(s, batched, batch: int, repeats: int, batching: str) -> dict:
+    """One batch of `batch` dispersed flights by `batched` (a `vmap` or a `lax.map` of the
+    flight, `batching`), compiled for its size."""
     ys = dispersed_y0(s.y0, batch)
-    t_compile, vmapped_c = compile_time(vmapped, ys)
-    trajs = vmapped_c(ys)
-    timing = time_calls(vmapped_c, ys, repeats=repeats)
+    t_compile, batched_c = compile_time(batched, ys)
+    trajs = batched_c(ys)
+    timing = time_calls(batched_c, ys, repeats=repeats)
     steps_max = int(jnp.max(trajs.num_steps))
     return {
-        "what": "scipy_compare_launchjax_vmap",
+        "what": f"scipy_compare_launchjax_{batching}",
+        "batching": batching,
         "n": batch,
         "batch": batch,
         "compile_s": t_compile,
@@ -328,12 +340,14 @@ def _scale(s) -> float:
 def _ratios(name: str, rows: list[dict]) -> dict:
     scipy = {r["method"]: r["trajectories_per_s"] for r in rows if r["what"].endswith("scipy")}
     single = next(r for r in rows if r["what"].endswith("single"))["trajectories_per_s"]
-    batched = {r["batch"]: r["trajectories_per_s"] for r in rows if r["what"].endswith("vmap")}
+    batched = {
+        f"{r['batching']}_{r['batch']}": r["trajectories_per_s"] for r in rows if "batching" in r
+    }
     best = max(batched.values(), default=single)
     ratios = {
         m: {
             "single": single / per_s,
-            **{f"vmap_{b}": v / per_s for b, v in batched.items()},
+            **{key: v / per_s for key, v in batched.items()},
             "best_batched": best / per_s,
         }
         for m, per_s in scipy.items()
@@ -345,7 +359,8 @@ def _ratios(name: str, rows: list[dict]) -> dict:
         "n": len(rows),
         "scipy_trajectories_per_s": scipy,
         "launchjax_single_trajectories_per_s": single,
-        "launchjax_vmap_trajectories_per_s": batched,
+        "launchjax_batched_trajectories_per_s": batched,
+        "best_batched": max(batched, key=batched.get, default=None),
         "ratios": ratios,
         "target_ratio": TARGET_RATIO,
         "target_met": bool(worst >= TARGET_RATIO),
@@ -368,7 +383,7 @@ def _table(rows: list[dict]) -> str:
             label, steps = f"launchjax {r['solver']}", r["solver_steps"]
             evals = f"~{r['rhs_evals_est']}"
         else:
-            label, steps = f"launchjax vmap {r['solver']}", r["solver_steps_max"]
+            label, steps = f"launchjax {r['batching']} {r['solver']}", r["solver_steps_max"]
             evals = f"~{r['rhs_evals_est_max']}"
         err = r.get("error_vs_reference", {})
         lines.append(
@@ -378,7 +393,7 @@ def _table(rows: list[dict]) -> str:
             f"{err.get('v_m_s', float('nan')):14.3e}"
         )
     lines.append(
-        "steps, RHS evals: vmap rows give the slowest sample; ~ steps x new stages per step"
+        "steps, RHS evals: batched rows give the slowest sample; ~ steps x new stages per step"
     )
     for r in rows:
         if r["what"].endswith("ratio"):

@@ -247,3 +247,50 @@ def test_campaign_cost_variants_change_one_thing_each():
     assert set(ALL_VARIANTS) >= {"as_configured", "two_outputs"}
     with pytest.raises(ValueError, match="unknown variant"):
         variant(falcon, "faster")
+
+
+def test_gradient_cost_pairs_each_gradient_with_the_loss_of_its_own_round():
+    from benchmarks.gradient_cost import pooled
+
+    def run(loss, reverse, compile_s):
+        modes = {"loss": {"compile_s": compile_s, "s": loss}}
+        modes["reverse"] = {"compile_s": 2 * compile_s, "s": reverse}
+        return {"modes": modes, "peak_rss_mib": 100.0}
+
+    # A slow process (all twice as slow) and a host that slowed down in a round (the third):
+    # every pair is 3 x, although the medians of the times are 2 and 8 ms.
+    runs = [
+        run([1e-3, 1e-3, 4e-3], [3e-3, 3e-3, 12e-3], 10.0),
+        run([2e-3, 2e-3], [6e-3, 6e-3], 1.0),
+    ]
+    r = pooled("c.toml", 10, 3, runs)
+    assert r["reverse_over_loss"] == r["reverse_over_loss_min"] == r["reverse_over_loss_max"] == 3
+    assert r["reverse_process_over_loss"] == [3, 3]
+    assert r["loss_median_s"] == 2e-3 and r["reverse_median_s"] == 6e-3
+    assert r["loss_min_s"] == 1e-3 and r["reverse_max_s"] == 12e-3
+    assert r["loss_compile_s"] == 10.0 and r["reverse_process_compile_s"] == [20.0, 2.0]
+    assert r["processes"] == 2 and r["repeats"] == 3
+
+
+def test_scipy_ratio_takes_the_faster_batching():
+    from benchmarks.scipy_compare import _ratios
+
+    rows = [
+        {"what": "scipy_compare_launchjax_single", "trajectories_per_s": 300.0},
+        {"what": "scipy_compare_scipy", "method": "RK45", "trajectories_per_s": 2.0},
+        *(
+            {"what": f"scipy_compare_launchjax_{b}", "batching": b, "batch": 256}
+            | {"trajectories_per_s": rate}
+            for b, rate in (("vmap", 150.0), ("map", 450.0))
+        ),
+    ]
+    r = _ratios("falcon9_ft", rows)
+    assert r["ratios"]["RK45"] == {
+        "single": 150.0,
+        "vmap_256": 75.0,
+        "map_256": 225.0,
+        "best_batched": 225.0,
+    }
+    assert r["best_batched"] == "map_256" and r["target_met"]
+    r = _ratios("falcon9_ft", rows[:3])  # vmap alone: 75 x, not met
+    assert r["ratios"]["RK45"]["best_batched"] == 75.0 and not r["target_met"]
