@@ -1,6 +1,6 @@
 """Run the benchmark suite: every script in its own process, JSON lines into one results file.
 
-    python -m benchmarks                     # the headline measurements (SUITE, ~14 min here)
+    python -m benchmarks                     # the headline measurements (SUITE, ~16 min here)
     python -m benchmarks --full              # each script's own defaults: the whole sweeps
     python -m benchmarks --smoke             # each script at its smallest size (--smoke)
     python -m benchmarks --only single_flight scaling
@@ -81,7 +81,7 @@ SUITE = {
     ],
 }
 """Arguments of the default run: the numbers of the README table (each of the issue's targets
-once), 14 min 16 s measured on this 2-core machine alone (2026-12-24), most of it XLA
+once), 16 min 25 s measured on this 2-core machine alone (2026-12-25), most of it XLA
 compilation. `--full` runs every script with its own defaults instead: batch sweeps 1 ...
 4096, campaign sizes up to 10^4 (`python -m benchmarks.scaling --max-n 1000000` for 10^6),
 gradient cost for 1, 4, 10 parameters in both modes, four solvers over six tolerances."""
