@@ -151,6 +151,7 @@ def gradient_cost(records) -> list[str]:
         ("loss [ms]", ms("loss_median_s")),
         ("reverse [ms]", ms("reverse_median_s")),
         ("reverse / loss", "reverse_over_loss"),
+        ("reverse / loss by process", lambda r: _each(r.get("reverse_process_over_loss"))),
         ("checkpointed [ms]", ms("checkpointed_median_s")),
         ("checkpointed / loss", "checkpointed_over_loss"),
         ("forward [ms]", ms("forward_median_s")),
@@ -159,11 +160,25 @@ def gradient_cost(records) -> list[str]:
         ("compile reverse [s]", "reverse_compile_s"),
         ("compile checkpointed [s]", "checkpointed_compile_s"),
         ("compile forward [s]", "forward_compile_s"),
+        ("processes", "processes"),
         ("peak RSS [MiB]", "peak_rss_mib"),
     ]
     if not rows:
         return []
-    return ["## Gradient cost", "", "`benchmarks/gradient_cost.py`.", "", *table(rows, columns)]
+    return [
+        "## Gradient cost",
+        "",
+        "`benchmarks/gradient_cost.py`: medians over paired rounds (the loss and each gradient "
+        "in alternating order); a gradient's cost over the loss is the median of its ratios in "
+        "the same round, pooled over the processes (each process's median beside it).",
+        "",
+        *table(rows, columns),
+    ]
+
+
+def _each(values) -> str | None:
+    """'3.64, 3.36, 3.23' of a list of numbers (None without one)."""
+    return None if not values else ", ".join(f"{v:.2f}" for v in values)
 
 
 def montecarlo(records) -> list[str]:
