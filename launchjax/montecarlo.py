@@ -606,19 +606,58 @@ class MonteCarlo:
         return jax.lax.map(fn, indices)
 
     def compiled(self, chunk: int):
-        """The program for chunks of `chunk` samples, compiled once (and timed)."""
+        """The program for chunks of `chunk` samples, compiled once (and timed).
+
+        While the compilation cache is on (`launchjax.enable_compilation_cache`, as the
+        `launchjax` command and each `run` worker have it), its lowered program and executable
+        are kept in the cache's program store (`launchjax.programs`), named by everything it
+        depends on: the nominal model's structure, the campaign's settings and dispersions
+        (`_digest`) and launchjax's source and versions. A later process (another run, each
+        worker of a run) then loads the executable instead of tracing, lowering and
+        compiling: the falcon9_ft chunk of 64 on the 2-core VM, 5.6 s from JAX's cache
+        alone (tracing and lowering 3.3 s, the executable 2.3 s).
+        """
         if chunk not in self._compiled:
 
             def batched(model, indices):
                 return self.over_samples(lambda i: self.sample(model, i), indices)
 
-            fn = eqx.filter_jit(batched)
+            args = (self.model, jnp.zeros(chunk, dtype=jnp.uint32))
             start = time.perf_counter()
-            self._compiled[chunk] = fn.lower(
-                self.model, jnp.zeros(chunk, dtype=jnp.uint32)
-            ).compile()
+            salt = self._digest()
+            program = None if salt is None else programs.prepared("chunk", batched, args, salt)
+            if program is None:
+                program = eqx.filter_jit(batched).lower(*args).compile()
+            self._compiled[chunk] = program
             self.compile_seconds[chunk] = time.perf_counter() - start
         return self._compiled[chunk]
+
+    def _digest(self) -> str | None:
+        """SHA-256 of everything a chunk's program closes over: the campaign as it pickles
+        for the workers (nominal model, dispersions, grid, solver, limits, ...), which is
+        exact. None when it does not pickle, or holds an object of a class from outside
+        launchjax and its versioned dependencies (`programs.known_module`): such a class's
+        code could change without the pickle seeing it, so that program is not stored."""
+        import io
+        import pickle
+
+        modules = set()
+
+        class Recording(pickle.Pickler):
+            def reducer_override(self, obj):
+                modules.add(type(obj).__module__)
+                if isinstance(obj, type):
+                    modules.add(obj.__module__)
+                return NotImplemented
+
+        buffer = io.BytesIO()
+        try:
+            Recording(buffer, protocol=pickle.HIGHEST_PROTOCOL).dump(self.__getstate__())
+        except Exception:  # noqa: BLE001 - a model or dispersion that does not pickle
+            return None
+        if not all(programs.known_module(m) for m in modules):
+            return None
+        return hashlib.sha256(buffer.getvalue()).hexdigest()
 
     def run_indices(self, indices, chunk: int | None = None, model=None) -> dict[str, np.ndarray]:
         """Columns (index, status, summaries, disp.*) for the given global sample indices,
@@ -711,7 +750,10 @@ class MonteCarlo:
                 they fly, each nearly as fast as one process alone, after a start of ~25 s (spawn,
                 import, and both compiling at once; a few seconds when the persistent
                 compilation cache holds the program). Short runs see less: 2048 samples took
-                29 s end to end.
+                29 s end to end. The workers use this process's compilation cache
+                (`_cache_settings`), and the chunk's program stored there (`compiled`): a
+                second `launchjax montecarlo falcon9_ft -n 2048 --workers 2` ran in 15.4 s
+                (2026-12-25).
         """
         if not isinstance(n, int | np.integer) or n < 1:
             raise ValueError(f"n must be a positive integer, got {n!r}")
@@ -759,7 +801,7 @@ class MonteCarlo:
             max_workers=min(workers, len(pending)),
             mp_context=multiprocessing.get_context("spawn"),
             initializer=_worker_start,
-            initargs=(pickle.dumps(self),),
+            initargs=(pickle.dumps(self), _cache_settings()),
         )
         with pool:
             futures = {
@@ -783,10 +825,23 @@ _WORKER_CAMPAIGN: MonteCarlo | None = None
 """The campaign of a `MonteCarlo.run` worker process (set by `_worker_start`)."""
 
 
-def _worker_start(payload: bytes) -> None:
+def _cache_settings() -> dict:
+    """This process's persistent-compilation-cache settings, for its workers: a spawned
+    worker starts with JAX's defaults and sees only the environment, so a cache switched on
+    in code (`launchjax.enable_compilation_cache`, as the `launchjax` command does) would be
+    off there and every worker would compile the campaign's program afresh (measured,
+    falcon9_ft, 512 samples in 2 workers: 75 s for a second run as for the first)."""
+    names = ("jax_compilation_cache_dir", "jax_persistent_cache_min_compile_time_secs")
+    return {name: getattr(jax.config, name) for name in names}
+
+
+def _worker_start(payload: bytes, cache: dict | None = None) -> None:
     import pickle
 
     global _WORKER_CAMPAIGN
+    for name, value in (cache or {}).items():
+        if value is not None:
+            jax.config.update(name, value)
     _WORKER_CAMPAIGN = pickle.loads(payload)
 
 

@@ -6,8 +6,10 @@ flight (Python: diffrax's solve, the vehicle's models, the events) is the larger
 warm start: 3.6 of 7.1 s for the Falcon 9 ascent on the 2-core VM of 2026-12-14, against 0.4 s
 to rebuild the call from a stored program. So, while the compilation cache is on,
 `Scenario.simulate` (and the `launchjax run` command) keep each flight's lowered program
-(`jax.export`, serialised StableHLO) in ``programs/`` inside the cache directory, named by a
-digest of everything that the program depends on:
+(`jax.export`, serialised StableHLO) in ``programs/`` inside the cache directory, and
+`MonteCarlo.compiled` each chunk's (`prepared`: a program that closes over a campaign's
+settings, named also by their digest), named by a digest of everything that the program
+depends on:
 
 - the structure of the arguments with every value that is not an array (the numbers and
   names in the models' static fields and Python scalars, which tracing bakes into the
@@ -66,7 +68,7 @@ import numpy as np
 
 from launchjax.cache import error_checks_cached
 
-__all__ = ["call", "store_dir", "program_key", "tree_digest", "executable_file"]
+__all__ = ["call", "prepared", "store_dir", "program_key", "tree_digest", "executable_file"]
 
 _SUBDIR = "programs"
 _PLAIN = (str, int, float, bool, complex, type(None))
@@ -77,6 +79,14 @@ _KNOWN_MODULES = ("builtins", "launchjax.") + tuple(f"{p}." for p in _PACKAGES)
 """Modules whose classes may be nodes of a stored program's arguments: launchjax's (its source
 is in the digest) and the versioned dependencies' (e.g. equinox's sentinel for a missing
 field, diffrax's adjoints)."""
+
+
+def known_module(module: str) -> bool:
+    """Whether a class of `module` may be part of a stored program's description:
+    launchjax's (its source is in the digest), the versioned dependencies' and builtins."""
+    return module == "builtins" or any(
+        module == p or module.startswith(f"{p}.") for p in ("launchjax", *_PACKAGES)
+    )
 
 
 def store_dir() -> pathlib.Path | None:
@@ -184,9 +194,13 @@ class _Stored:
         leaves, self.treedef = jax.tree.flatten(skeleton)  # arrays' places hold 0
         self.parts = list(zip(is_array, leaves))
 
-    def __call__(self, arrays):
+    def ready(self, arrays) -> None:
+        """The executable compiled for `arrays` (or loaded) now, if it is not yet."""
         if self.executable is None:
             self.executable = _compile(self.exported, self.path, arrays)
+
+    def __call__(self, arrays):
+        self.ready(arrays)
         out = iter(self.executable(*arrays))
         leaves = [next(out) if is_array else value for is_array, value in self.parts]
         return jax.tree.unflatten(self.treedef, leaves)
@@ -377,6 +391,32 @@ def call(name: str, fn: Callable, jitted: Callable, *args, **kwargs):
     if program is None:
         return jitted(*args, **kwargs)
     return program([leaf for leaf in leaves if eqx.is_array(leaf)])
+
+
+def prepared(name: str, fn: Callable, args: tuple, salt: str) -> Callable | None:
+    """``fn``'s program for arguments like `args`, from the store (else exported and stored
+    now), compiled and ready: a function of arguments of `args`' structure (their arrays may
+    differ); None while the store is off or `args` cannot be named (the caller compiles as
+    before).
+
+    For a program that closes over more than its arguments (a Monte Carlo campaign's chunk,
+    whose dispersions and settings are Python objects): `salt` must be a digest of all of
+    that, and it is part of the program's name. Compiling happens here, not at the first
+    call (the caller times it).
+    """
+    directory = store_dir()
+    if directory is None:
+        return None
+    key = program_key(f"{name}:{salt}", args, {})
+    program = None if key is None else _load(name, fn, args, {}, directory / key)
+    if program is None:
+        return None
+
+    def arrays_of(a):
+        return [leaf for leaf in jax.tree.leaves((a, {})) if eqx.is_array(leaf)]
+
+    program.ready(arrays_of(args))
+    return lambda *a: program(arrays_of(a))
 
 
 def _signature(name: str, treedef, leaves: list):

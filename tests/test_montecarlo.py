@@ -19,6 +19,7 @@ tests through module fixtures); the Falcon 9 campaign is flown by the CLI test.
 from __future__ import annotations
 
 import json
+import types
 
 import equinox as eqx
 import jax
@@ -146,6 +147,62 @@ def test_worker_processes_give_the_same_samples_and_files(reference, tmp_path):
     assert campaign.compile_seconds[7] > 0  # reported from a worker's first chunk
     _assert_same(on_disk.table, reference, exact=False)
     _assert_same(campaign.run(N, chunk=7, progress=False).table, on_disk.table)  # same width
+
+
+def test_a_chunk_program_is_stored_and_another_campaign_loads_it(monkeypatch):
+    """While the compilation cache is on (conftest), a chunk's program and executable go to
+    the program store, named by the campaign's digest; a new campaign of the same settings
+    loads them and flies the same samples to the bit as one that traces and compiles."""
+    from launchjax import programs
+
+    def campaign():  # a step limit of its own: no other test (or test worker) has this program
+        return _campaign().replace(max_steps=517)
+
+    first = campaign()
+    chunk = 4
+    first.compiled(chunk)
+    args = (first.model, jnp.zeros(chunk, dtype=jnp.uint32))
+    key = programs.program_key(f"chunk:{first._digest()}", args, {})
+    store = programs.store_dir()
+    assert store is not None and (store / f"{key}.jaxexport").is_file()
+    assert len(list(store.glob(f"{key}.*.xla"))) == 1  # its executable
+    second = campaign()
+    assert second._digest() == first._digest()
+    assert isinstance(second.compiled(chunk), types.FunctionType)  # the stored program
+    loaded = second.run_indices(np.arange(8), chunk)
+    monkeypatch.setattr(programs, "store_dir", lambda: None)  # the store off: traced
+    traced = campaign().run_indices(np.arange(8), chunk)
+    assert loaded.keys() == traced.keys()
+    for name in traced:
+        np.testing.assert_array_equal(loaded[name], traced[name], err_msg=name)
+    # The digest sees the settings and the dispersions; a class from outside launchjax and
+    # its dependencies keeps the program out of the store.
+    assert campaign().replace(seed=4)._digest() != first._digest()
+    other = DispersionSet([*SPEC[:2], Dispersion("cd2", "vehicle.aero.cd", Normal(0.06))])
+    assert campaign().replace(dispersions=other)._digest() != first._digest()
+
+    class Mine:
+        pass
+
+    own = campaign().replace(config={"note": Mine()})
+    assert own._digest() is None
+    assert not isinstance(own.compiled(1), types.FunctionType)  # traced and compiled here
+
+
+def test_workers_get_this_process_s_compilation_cache(monkeypatch):
+    """A spawned worker starts with JAX's defaults: the parent's cache settings are handed to
+    it (a cache switched on in code, as the launchjax command does, was off there)."""
+    from launchjax import montecarlo
+
+    settings = montecarlo._cache_settings()
+    assert settings["jax_compilation_cache_dir"] == jax.config.jax_compilation_cache_dir
+    updates = []
+    monkeypatch.setattr(jax.config, "update", lambda name, value: updates.append((name, value)))
+    montecarlo._worker_start(
+        __import__("pickle").dumps(_campaign()), {**settings, "jax_compilation_cache_dir": "/x"}
+    )
+    assert ("jax_compilation_cache_dir", "/x") in updates
+    assert isinstance(montecarlo._WORKER_CAMPAIGN, MonteCarlo)
 
 
 def test_campaign_flies_and_flags_the_broken_samples(mc, reference):
