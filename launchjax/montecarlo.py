@@ -614,8 +614,8 @@ class MonteCarlo:
         depends on: the nominal model's structure, the campaign's settings and dispersions
         (`_digest`) and launchjax's source and versions. A later process (another run, each
         worker of a run) then loads the executable instead of tracing, lowering and
-        compiling: the falcon9_ft chunk of 64 on the 2-core VM, 5.6 s from JAX's cache
-        alone (tracing and lowering 3.3 s, the executable 2.3 s).
+        compiling: the falcon9_ft chunk of 64 on the 2-core VM in 2.3-3.0 s, against 5.6 s
+        from JAX's cache alone (tracing and lowering 3.3 s, then 2.3 s for the executable).
         """
         if chunk not in self._compiled:
 
