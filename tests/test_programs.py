@@ -199,3 +199,43 @@ def test_importing_launchjax_does_not_import_diffrax():
         ["tsit5", "dopri5", "dopri8", "bosh3", "heun", "euler"]
     )
     assert launchjax.SOLVERS["dopri8"].__name__ == "Dopri8"
+
+
+def test_a_program_with_custom_calls_is_stored_without_its_executable():
+    """LAPACK's custom calls (a QR here; in a tuner's gradient, the implicit derivative of an
+    event time) are exported, since a stored program is read by the jaxlib that wrote it; its
+    executable is not written (one with custom calls crashed the process that loaded it,
+    jaxlib 0.10.2), so a later load compiles the stored program through JAX's cache."""
+    import jax.numpy as jnp
+
+    def fn(x):
+        return jnp.linalg.qr(x)[1]
+
+    x = jnp.arange(9.0).reshape(3, 3) + jnp.eye(3)
+    salt = f"custom-call-test-{os.getpid()}"  # a program of this test (worker) alone
+    first = programs.prepared("qr", fn, (x,), salt)
+    np.testing.assert_array_equal(first(x), fn(x))
+    key = programs.program_key(f"qr:{salt}", (x,), {})
+    store = programs.store_dir()
+    assert (store / f"{key}.jaxexport").is_file()
+    assert not list(store.glob(f"{key}.*.xla"))
+    again = programs.prepared("qr", fn, (x,), salt)  # read from the store, compiled again
+    np.testing.assert_array_equal(again(2 * x), fn(2 * x))
+
+
+def test_prepared_programs_trace_where_they_cannot_be_named():
+    """`Prepared` calls the stored program only with concrete arguments and a salt: under a
+    trace, or with no salt (what the function closes over could not be named), it is
+    `eqx.filter_jit` of the function, the caller's trace."""
+    import jax.numpy as jnp
+
+    def fn(x):
+        return 2 * x
+
+    unnamed = programs.Prepared("double", fn, None)
+    assert float(unnamed(jnp.asarray(1.5))) == 3.0
+    named = programs.Prepared("double", fn, f"prepared-test-{os.getpid()}")
+    assert float(jax.jit(named)(jnp.asarray(2.0))) == 4.0  # traced: not stored
+    assert named._programs == {}
+    assert float(named(jnp.asarray(3.0))) == 6.0  # concrete: stored and loaded
+    assert list(named._programs.values())[0] is not None
