@@ -634,10 +634,30 @@ class MonteCarlo:
 
     def _digest(self) -> str | None:
         """SHA-256 of everything a chunk's program closes over: the campaign as it pickles
-        for the workers (nominal model, dispersions, grid, solver, limits, ...); None for a
-        campaign that holds a class from outside launchjax and its dependencies
-        (`programs.pickle_digest`)."""
-        return programs.pickle_digest(self.__getstate__())
+        for the workers (nominal model, dispersions, grid, solver, limits, ...), which is
+        exact. None when it does not pickle, or holds an object of a class from outside
+        launchjax and its versioned dependencies (`programs.known_module`): such a class's
+        code could change without the pickle seeing it, so that program is not stored."""
+        import io
+        import pickle
+
+        modules = set()
+
+        class Recording(pickle.Pickler):
+            def reducer_override(self, obj):
+                modules.add(type(obj).__module__)
+                if isinstance(obj, type):
+                    modules.add(obj.__module__)
+                return NotImplemented
+
+        buffer = io.BytesIO()
+        try:
+            Recording(buffer, protocol=pickle.HIGHEST_PROTOCOL).dump(self.__getstate__())
+        except Exception:  # noqa: BLE001 - a model or dispersion that does not pickle
+            return None
+        if not all(programs.known_module(m) for m in modules):
+            return None
+        return hashlib.sha256(buffer.getvalue()).hexdigest()
 
     def run_indices(self, indices, chunk: int | None = None, model=None) -> dict[str, np.ndarray]:
         """Columns (index, status, summaries, disp.*) for the given global sample indices,

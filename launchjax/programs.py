@@ -7,9 +7,9 @@ warm start: 3.6 of 7.1 s for the Falcon 9 ascent on the 2-core VM of 2026-12-14,
 to rebuild the call from a stored program. So, while the compilation cache is on,
 `Scenario.simulate` (and the `launchjax run` command) keep each flight's lowered program
 (`jax.export`, serialised StableHLO) in ``programs/`` inside the cache directory, and
-`MonteCarlo.compiled` each chunk's and `Tuner` its loss and gradient (`prepared`,
-`Prepared`: programs that close over a campaign's settings, named also by their digest,
-`pickle_digest`), named by a digest of everything that the program depends on:
+`MonteCarlo.compiled` each chunk's (`prepared`: a program that closes over a campaign's
+settings, named also by their digest), named by a digest of everything that the program
+depends on:
 
 - the structure of the arguments with every value that is not an array (the numbers and
   names in the models' static fields and Python scalars, which tracing bakes into the
@@ -68,16 +68,7 @@ import numpy as np
 
 from launchjax.cache import error_checks_cached
 
-__all__ = [
-    "call",
-    "prepared",
-    "Prepared",
-    "pickle_digest",
-    "store_dir",
-    "program_key",
-    "tree_digest",
-    "executable_file",
-]
+__all__ = ["call", "prepared", "store_dir", "program_key", "tree_digest", "executable_file"]
 
 _SUBDIR = "programs"
 _PLAIN = (str, int, float, bool, complex, type(None))
@@ -96,32 +87,6 @@ def known_module(module: str) -> bool:
     return module == "builtins" or any(
         module == p or module.startswith(f"{p}.") for p in ("launchjax", *_PACKAGES)
     )
-
-
-def pickle_digest(obj) -> str | None:
-    """SHA-256 of `obj` as it pickles, which is exact: the `salt` of `prepared` for what a
-    program closes over. None when it does not pickle, or holds an object of a class from
-    outside launchjax and its versioned dependencies (`known_module`): such a class's code
-    could change without the pickle seeing it, so that program is not stored."""
-    import io
-
-    modules = set()
-
-    class Recording(pickle.Pickler):
-        def reducer_override(self, value):
-            modules.add(type(value).__module__)
-            if isinstance(value, type):
-                modules.add(value.__module__)
-            return NotImplemented
-
-    buffer = io.BytesIO()
-    try:
-        Recording(buffer, protocol=pickle.HIGHEST_PROTOCOL).dump(obj)
-    except Exception:  # noqa: BLE001 - something that does not pickle
-        return None
-    if not all(known_module(m) for m in modules):
-        return None
-    return hashlib.sha256(buffer.getvalue()).hexdigest()
 
 
 def store_dir() -> pathlib.Path | None:
@@ -316,11 +281,6 @@ def _compile(exported, path: pathlib.Path, arrays: list) -> Callable:
         # compiled kernels, and one loaded from that fails when run ("NOT_FOUND: Function
         # ... not found", jaxlib 0.10.2). Only a freshly compiled one is written.
         return compiled
-    if "stablehlo.custom_call" in exported.mlir_module():
-        # A serialised executable with custom calls (LAPACK's, in a tuner's gradient) crashed
-        # the process that loaded it (a segmentation fault, jaxlib 0.10.2): such a program
-        # goes through JAX's cache instead (its own program is still stored).
-        return compiled
     where = _executable_path(path)
     try:
         _replace(where, zlib.compress(pickle.dumps(serialize_executable.serialize(compiled)), 1))
@@ -349,12 +309,7 @@ def _export(fn: Callable, args: tuple, kwargs: dict) -> tuple[bytes, tuple]:
         described.append((jax.tree.unflatten(out_treedef, skeleton), is_array))
         return [leaf for arr, leaf in zip(is_array, leaves) if arr]
 
-    # Custom calls (LAPACK's, e.g. the QR of an event time's implicit derivative in a
-    # gradient) have no compatibility guarantee across jaxlib versions, so JAX refuses to
-    # export them by default; a stored program is only ever read by the jaxlib that wrote it
-    # (its version is in the key, `_environment_digest`).
-    any_custom_call = jax.export.DisabledSafetyCheck.custom_call("ALL")
-    exported = jax.export.export(jax.jit(flat), disabled_checks=[any_custom_call])(*arrays)
+    exported = jax.export.export(jax.jit(flat))(*arrays)
     return exported.serialize(), described[0]
 
 
@@ -462,43 +417,6 @@ def prepared(name: str, fn: Callable, args: tuple, salt: str) -> Callable | None
 
     program.ready(arrays_of(args))
     return lambda *a: program(arrays_of(a))
-
-
-class Prepared:
-    """``fn`` called through its stored program (`prepared`, one per structure of the
-    arguments) while the store is on and `salt` names what it closes over; otherwise, and
-    for traced arguments, through ``eqx.filter_jit(fn)`` (`jitted`, also what `lower`
-    lowers: a benchmark compiles it apart)."""
-
-    def __init__(self, name: str, fn: Callable, salt: str | None):
-        self.name, self.fn, self.salt = name, fn, salt
-        self.jitted = eqx.filter_jit(fn)
-        self._programs: dict = {}
-
-    def lower(self, *args):
-        return self.jitted.lower(*args)
-
-    def __call__(self, *args):
-        leaves, treedef = jax.tree.flatten(args)
-        if self.salt is None or any(isinstance(leaf, jax.core.Tracer) for leaf in leaves):
-            return self.jitted(*args)
-        signature = _signature(self.name, treedef, leaves)
-        if signature is None:
-            return self.jitted(*args)
-        if signature not in self._programs:
-            with warnings.catch_warnings(record=True) as caught:
-                warnings.simplefilter("always")
-                self._programs[signature] = prepared(self.name, self.fn, args, self.salt)
-            if self._programs[signature] is None:
-                # Not stored: traced here. An error of the caller's (a misspelt name met while
-                # tracing) then raises as it would have, without a warning that the program
-                # could not be stored; any other failure to store is reported.
-                out = self.jitted(*args)
-                for w in caught:
-                    warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
-                return out
-        program = self._programs[signature]
-        return self.jitted(*args) if program is None else program(*args)
 
 
 def _signature(name: str, treedef, leaves: list):

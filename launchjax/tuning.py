@@ -43,7 +43,6 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from launchjax import programs
 from launchjax.dispersions import resolve
 from launchjax.numerics import safe_sqrt
 from launchjax.simulate import ReplayAdjoint
@@ -342,18 +341,9 @@ class Tuner:
                 )
         self.samples, self.aggregate, self.k, self.alpha = samples, aggregate, k, alpha
         self.resample, self.adjoint = resample, adjoint
-        # The loss and its gradient, from the program store when the compilation cache is on
-        # (`launchjax.programs`): a later process (another `launchjax tune`) loads them instead
-        # of tracing, lowering and compiling; named by everything they close over.
-        salt = programs.pickle_digest(self._closure())
-        self._grad = programs.Prepared("tuner_grad", self._value_and_grad, salt)
-        self._loss = programs.Prepared("tuner_loss", self._loss_fn, salt)
+        self._grad = eqx.filter_jit(self._value_and_grad)
+        self._loss = eqx.filter_jit(self._loss_fn)
         self._values = jax.jit(self._value_vector)  # one dispatch per step, not one per op
-
-    def _closure(self) -> dict:
-        """What the loss and its gradient depend on beyond their arguments."""
-        names = ("params", "terms", "v0", "samples", "aggregate", "k", "alpha", "adjoint")
-        return {"mc": self.mc.__getstate__(), **{n: getattr(self, n) for n in names}}
 
     def model_at(self, u, model=None):
         """The model with the parameters at the unconstrained values u."""
