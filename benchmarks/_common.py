@@ -11,9 +11,11 @@ import platform
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
+CACHE_ENV = "LAUNCHJAX_CACHE_DIR"  # launchjax.cache.ENV_VAR (importing launchjax here: no)
 
 
 def machine() -> dict:
@@ -68,3 +70,12 @@ def child_stdout(script: str, payload, env: dict | None = None) -> str:
         cmd, cwd=ROOT, env=os.environ | (env or {}), stdout=subprocess.PIPE, text=True, check=True
     )
     return proc.stdout
+
+
+def child_runs(script: str, payload, processes: int) -> list:
+    """The last JSON line of each of `processes` runs of `child_stdout(script, payload)`, one
+    after another, sharing a new persistent compilation cache (the first compiles, the
+    others load its programs)."""
+    with tempfile.TemporaryDirectory(prefix=f"launchjax-{script}-") as cache:
+        outs = [child_stdout(script, payload, {CACHE_ENV: cache}) for _ in range(processes)]
+    return [json.loads(out.strip().splitlines()[-1]) for out in outs]

@@ -41,13 +41,12 @@ import argparse
 import dataclasses
 import json
 import statistics
-import tempfile
 import time
 
 import numpy as np
 
-from benchmarks._common import child_stdout, emit
-from benchmarks.montecarlo_throughput import CACHE_ENV, SMOKE_CAMPAIGN
+from benchmarks._common import child_runs, emit
+from benchmarks.montecarlo_throughput import SMOKE_CAMPAIGN
 
 DEFAULT_CAMPAIGN = "falcon9_ft"
 DEFAULT_VARIANTS = ("no_alpha_stop", "no_extra_events", "two_outputs", "bosh3")
@@ -122,10 +121,7 @@ def measure(campaign: str, chunk: int, rounds: int, names, processes: int) -> li
     `rounds` paired rounds; the first compiles, the others load from a shared persistent
     cache): compile time, chunk times, paired ratios over all rounds."""
     spec = {"campaign": campaign, "chunk": chunk, "rounds": rounds, "names": list(names)}
-    with tempfile.TemporaryDirectory(prefix="launchjax-campaign-costs-") as cache:
-        runs = [child_stdout("campaign_costs", spec, {CACHE_ENV: cache}) for _ in range(processes)]
-    # each child's `fly_rounds`, its last line
-    per_process = [json.loads(out.strip().splitlines()[-1]) for out in runs]
+    per_process = child_runs("campaign_costs", spec, processes)  # each child's `fly_rounds`
     reference = [np.array(p["as_configured"]["s"]) for p in per_process]
     records = []
     for name, first in per_process[0].items():

@@ -36,14 +36,12 @@ import json
 import pathlib
 import resource
 import statistics
-import tempfile
 
-from benchmarks._common import child_stdout, emit
+from benchmarks._common import child_runs, emit
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DEFAULT = "launchjax/data/tuning/falcon9_ft_crosswind.toml"
 SMOKE_CONFIG = str(ROOT / "benchmarks" / "data" / "nesc_06_drag.toml")
-CACHE_ENV = "LAUNCHJAX_CACHE_DIR"  # launchjax.cache.ENV_VAR (importing launchjax here: no)
 EXTRA = [
     ("vehicle.command.guidance.kick_duration", "positive"),
     ("vehicle.command.guidance.blend_duration", "positive"),
@@ -114,11 +112,7 @@ def measure(config: str, n: int, repeats: int, modes=MODES, processes: int = 1) 
         runs = [time_rounds(config, n, repeats, modes)]
     else:
         spec = {"config": config, "n": n, "rounds": repeats, "modes": list(modes)}
-        with tempfile.TemporaryDirectory(prefix="launchjax-gradient-cost-") as cache:
-            runs = [
-                json.loads(child_stdout("gradient_cost", spec, {CACHE_ENV: cache}).splitlines()[-1])
-                for _ in range(processes)
-            ]
+        runs = child_runs("gradient_cost", spec, processes)
     return pooled(config, n, repeats, runs)
 
 

@@ -38,7 +38,7 @@ from unittest import mock
 
 import numpy as np
 
-from benchmarks._common import child_stdout, emit, time_calls
+from benchmarks._common import CACHE_ENV, child_stdout, emit, time_calls
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DEFAULT_CAMPAIGN = "falcon9_ft"
@@ -47,7 +47,6 @@ SMOKE_CAMPAIGN = str(ROOT / "benchmarks" / "data" / "nesc_06_drop.toml")
 SMOKE_CHUNKS = (4,)
 SMOKE_SUMMARY = (20, 4, 2)
 """The smoke run's summary run: samples, chunk, worker processes (the workers' path)."""
-CACHE_ENV = "LAUNCHJAX_CACHE_DIR"  # launchjax.cache.ENV_VAR (importing launchjax here: no)
 
 
 def peak_rss_mib() -> float:

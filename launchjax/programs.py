@@ -84,9 +84,7 @@ field, diffrax's adjoints)."""
 def known_module(module: str) -> bool:
     """Whether a class of `module` may be part of a stored program's description:
     launchjax's (its source is in the digest), the versioned dependencies' and builtins."""
-    return module == "builtins" or any(
-        module == p or module.startswith(f"{p}.") for p in ("launchjax", *_PACKAGES)
-    )
+    return module.startswith(_KNOWN_MODULES) or module in ("launchjax", *_PACKAGES)
 
 
 def store_dir() -> pathlib.Path | None:
