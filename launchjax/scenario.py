@@ -34,13 +34,11 @@ rate in one line.
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import pathlib
 import tomllib
 from collections.abc import Callable
 
-import equinox as eqx
 import numpy as np
 
 from launchjax import aero, atmosphere, frames, gravity, programs, wind
@@ -54,7 +52,7 @@ from launchjax.initial import initial_state
 from launchjax.launch_site import LaunchSite
 from launchjax.numerics import output_grid
 from launchjax.rocket_config import parse_rail_site, parse_rocket
-from launchjax.simulate import SOLVERS, Tolerance, simulate
+from launchjax.simulate import SOLVERS, Tolerance, _flight, _flight_jit, with_models
 from launchjax.trajectory import Trajectory
 from launchjax.vehicle import AbstractVehicle, RigidBody
 from launchjax.vehicle_config import parse_launch_site, parse_launch_vehicle
@@ -102,36 +100,7 @@ class Scenario:
         kwargs = self.options() | overrides
         y0 = self.y0 if y0 is None else y0
         traj = programs.call("simulate", _flight, _flight_jit, self.vehicle, self.env, y0, **kwargs)
-        return _with_models(traj, self.vehicle, self.env)
-
-
-def _flight(vehicle, env, y0, **kwargs) -> Trajectory:
-    """`simulate`, less the models in its result (`Scenario.simulate` puts them back).
-
-    Every output of a compiled program is a new array, each with its cost per call, and the
-    models' would only be copies of the inputs: 48 of the Falcon 9 flight's 98 outputs
-    (without them its call took 10.4 against 11.1 ms, NESC case 06's 1.6 against 1.8 ms;
-    medians of 101 on the 2-core VM, 2026-12-14).
-    """
-    return dataclasses.replace(simulate(vehicle, env, y0, **kwargs), vehicle=None, env=None)
-
-
-def _with_models(traj: Trajectory, vehicle, env) -> Trajectory:
-    """`traj` with its `vehicle` and `env` fields set, a shallow copy.
-
-    Not `dataclasses.replace` or `eqx.tree_at`: an equinox Module's constructor flattens
-    the whole new trajectory (models included) to check it, and `tree_at` flattens and
-    rebuilds it; the copy sets two fields of a trajectory that was built already. Per call,
-    Falcon 9: 0.26-0.43 ms (`replace`; `tree_at` more) against 0.016 ms (2026-12-18).
-    """
-    out = copy.copy(traj)
-    object.__setattr__(out, "vehicle", vehicle)  # a frozen dataclass's fields, set once
-    object.__setattr__(out, "env", env)
-    return out
-
-
-_flight_jit = eqx.filter_jit(_flight)
-"""`_flight` compiled once per scenario structure (numbers are traced, options static)."""
+        return with_models(traj, self.vehicle, self.env)
 
 
 def _earth(t: _Table):

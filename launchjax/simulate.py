@@ -19,7 +19,10 @@ ECI position (~6.4e6 m) is controlled in metres, not relative to its magnitude.
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import functools
+import inspect
 import math
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from typing import Any
@@ -126,7 +129,9 @@ class Tolerance(eqx.Module):
         return optx.rms_norm(scaled)
 
 
-def _validate(y0, t0, t1, ts, solver, dt, dt0, max_steps, events, jump_ts):
+def _validate(y0, *, t0, t1, ts, solver, dt, dt0, max_steps, events, jump_ts, **_):
+    """Raise ValueError, naming the argument, for options `simulate` cannot fly (those of
+    them that are concrete)."""
     check_option("solver", solver, set(SOLVERS))
     if solver in ("euler", "heun") and dt is None:
         raise ValueError(f"solver={solver!r} has no error estimate: give a fixed step dt")
@@ -204,10 +209,77 @@ def simulate(
 
     Returns:
         A `Trajectory` with saved states, events, status and step counts.
+
+    Called with concrete values (not inside `jit`, `vmap` or `grad`), the flight is one
+    compiled program (`eqx.filter_jit`), compiled at the first call of each structure and
+    reused by later calls of that structure: arrays are traced, while Python numbers (here and
+    in the models' fields) and the options are part of the structure, so sweep a value as a
+    `jnp` array to fly it without compiling again. (Before, every call traced the flight
+    again: the launch-vehicle tests' pad flight 2.1-2.4 s a call from the compilation cache,
+    against milliseconds now.) Inside a transformation the flight is traced into the caller's
+    program.
     """
     require_x64()
-    events = tuple(events)
-    _validate(y0, t0, t1, ts, solver, dt, dt0, max_steps, events, jump_ts)
+    options = dict(
+        t1=t1,
+        t0=t0,
+        ts=ts,
+        events=tuple(events),
+        solver=solver,
+        tolerance=tolerance,
+        dt=dt,
+        dt0=dt0,
+        max_steps=max_steps,
+        jump_ts=jump_ts,
+        adjoint=adjoint,
+    )
+    _validate(y0, **options)
+    if is_concrete((vehicle, env, y0, options)):
+        return with_models(_flight_jit(vehicle, env, y0, **options), vehicle, env)
+    return _integrate(vehicle, env, y0, **options)
+
+
+def _flight(vehicle, env, y0, **options) -> Trajectory:
+    """`simulate` (its options checked, the defaults filled in, then traced), less the models
+    in its result (`with_models` puts them back): what `simulate` and `Scenario.simulate`
+    compile.
+
+    Every output of a compiled program is a new array, each with its cost per call, and the
+    models' would only be copies of the inputs: 48 of the Falcon 9 flight's 98 outputs
+    (without them its call took 10.4 against 11.1 ms, NESC case 06's 1.6 against 1.8 ms;
+    medians of 101 on the 2-core VM, 2026-12-14).
+    """
+    bound = inspect.signature(simulate).bind(vehicle, env, y0, **options)
+    bound.apply_defaults()
+    options = {k: v for k, v in bound.arguments.items() if k not in ("vehicle", "env", "y0")}
+    options["events"] = tuple(options["events"])
+    _validate(y0, **options)
+    traj = _integrate(vehicle, env, y0, **options)
+    return dataclasses.replace(traj, vehicle=None, env=None)
+
+
+_flight_jit = eqx.filter_jit(_flight)
+"""`_flight` compiled once per structure (arrays traced; numbers and options static)."""
+
+
+def with_models(traj: Trajectory, vehicle, env) -> Trajectory:
+    """`traj` with its `vehicle` and `env` fields set, a shallow copy.
+
+    Not `dataclasses.replace` or `eqx.tree_at`: an equinox Module's constructor flattens
+    the whole new trajectory (models included) to check it, and `tree_at` flattens and
+    rebuilds it; the copy sets two fields of a trajectory that was built already. Per call,
+    Falcon 9: 0.26-0.43 ms (`replace`; `tree_at` more) against 0.016 ms (2026-12-18).
+    """
+    out = copy.copy(traj)
+    object.__setattr__(out, "vehicle", vehicle)  # a frozen dataclass's fields, set once
+    object.__setattr__(out, "env", env)
+    return out
+
+
+def _integrate(
+    vehicle, env, y0, *, t1, t0, ts, events, solver, tolerance, dt, dt0, max_steps, jump_ts, adjoint
+) -> Trajectory:
+    """The flight (`simulate`), its arguments checked."""
     # diffrax and the parts of the solve made of its classes are imported at the first call,
     # not with launchjax (why: `launchjax._solve`).
     import diffrax

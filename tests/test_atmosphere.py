@@ -243,10 +243,11 @@ def test_one_altitude_computes_only_its_model_and_agrees_with_the_array_path():
     many = US76(jnp.asarray(hs))
     for f in FIELDS:
         grad_many = jax.grad(lambda x, f=f: jnp.sum(getattr(US76(x), f)))(jnp.asarray(hs))
+        one = jax.jit(lambda x, f=f: getattr(US76(x), f))  # compiled once, for a scalar
+        slope = jax.jit(jax.grad(lambda x, f=f: getattr(US76(x), f)))
         for k, h in enumerate(hs):
-            one = jax.jit(lambda x, f=f: getattr(US76(x), f))
             assert float(one(h)) == pytest.approx(float(getattr(many, f)[k]), rel=1e-14)
-            grad_one = float(jax.grad(lambda x, f=f: getattr(US76(x), f))(h))
+            grad_one = float(slope(h))
             assert grad_one == pytest.approx(float(grad_many[k]), rel=1e-9, abs=1e-300)
     text = jax.jit(US76).lower(1000.0).as_text()
     assert "stablehlo.case" in text or "mhlo.case" in text  # the scalar path branches
