@@ -212,11 +212,12 @@ def simulate(
 
     Called with concrete values (not inside `jit`, `vmap` or `grad`), the flight is one
     compiled program (`eqx.filter_jit`), compiled at the first call of each structure and
-    reused by later calls of that structure: arrays are traced, while Python numbers (here and
-    in the models' fields) and the options are part of the structure, so sweep a value as a
-    `jnp` array to fly it without compiling again. (Before, every call traced the flight
-    again: the launch-vehicle tests' pad flight 2.1-2.4 s a call from the compilation cache,
-    against milliseconds now.) Inside a transformation the flight is traced into the caller's
+    reused by later calls of that structure: arrays are traced (the built-in models hold
+    their numbers as arrays), while Python numbers (`t1`, `dt`, a field of a model of your
+    own) and the options are part of the structure, so sweep such a value as a `jnp` array
+    to fly it without compiling again. (Before, every call traced the flight again: the
+    launch-vehicle tests' pad flight took 2.1-2.4 s a call with the compilation cache on,
+    against 4-5 ms now.) Inside a transformation the flight is traced into the caller's
     program.
     """
     require_x64()

@@ -31,24 +31,29 @@ def pytest_configure(config):
     launchjax.enable_compilation_cache()  # $LAUNCHJAX_CACHE_DIR (or off, if set so)
 
 
-# The longest files first (measured durations, 2026-12-13): pytest-xdist (--dist loadfile)
-# hands out whole files in collection order, so a long file collected last would leave one
-# worker running alone at the end.
+# The longest files first (measured durations, 2026-12-25: the sum of each file's test
+# times in a run of the suite): pytest-xdist (--dist loadfile) hands out whole files in
+# collection order, so a long file collected last would leave one worker running alone at the
+# end.
 LONGEST_FIRST = [
-    "test_notebook_tuning.py",
-    "test_xla_default_optimisation.py",
-    "test_benchmarks.py",
-    "test_tuning_falcon.py",
-    "test_readme.py",
-    "test_tuning_recovery.py",
-    "test_tuning.py",
-    "test_notebooks.py",
-    "test_simulate_batch_grad.py",
-    "test_guidance_control.py",
+    "test_replay_adjoint.py",  # 245 s
+    "test_montecarlo.py",  # 174 s
+    "test_tuning.py",  # 133 s
+    "test_benchmarks.py",  # 113 s
+    "test_simulate_batch_grad.py",  # 75 s
+    "test_atmosphere.py",  # 71 s
+    "test_simulate_analytic.py",
     "test_launch_vehicle.py",
-    "test_scenario.py",
+    "test_notebooks.py",
+    "test_guidance_control.py",
+    "test_notebook_tuning.py",
+    "test_readme.py",
+    "test_tuning_falcon.py",
+    "test_xla_default_optimisation.py",
+    "test_montecarlo_cli.py",
+    "test_tuning_recovery.py",
+    "test_programs.py",
     "test_sensitivity.py",
-    "test_montecarlo.py",
 ]
 
 

@@ -19,6 +19,7 @@ Every reference here is analytic, never an earlier output of the code:
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -535,6 +536,35 @@ def test_event_conditions_are_traced_once_per_flight():
     record = traj.events["half_climb_rate"]
     assert bool(record.occurred)
     assert abs(float(record.t) - V_UP / (2.0 * G)) < 1e-9
+
+
+def test_a_flight_called_outside_jit_is_compiled_once_per_structure():
+    """`simulate` called with concrete values compiles the flight once per structure: the
+    same event traces once for two initial states (arrays: traced), again for another t1 (a
+    Python number: part of the structure); the models come back as given, and the flight is
+    the one `jax.jit` flies. (Before, every call traced the whole flight again.)"""
+    veh, env, y0 = _ballistic_case()
+    traces = []
+
+    def climb_rate_above_half(t, y, diag):
+        traces.append(t)
+        return y.v_i[0] - 0.5 * V_UP
+
+    events = (ConditionEvent(climb_rate_above_half, name="half", direction=False), Apogee())
+    t1 = float(BALLISTIC_TS[-1])
+    slower = eqx.tree_at(lambda y: y.v_i, y0, 0.9 * y0.v_i)
+    first = simulate(veh, env, y0, t1=t1, events=events)
+    second = simulate(veh, env, slower, t1=t1, events=events)
+    assert len(traces) == 1
+    assert first.vehicle is veh and first.env is env
+    simulate(veh, env, y0, t1=t1 - 1.0, events=events)
+    assert len(traces) == 2
+    jitted = jax.jit(lambda y: simulate(veh, env, y, t1=t1, events=events))(y0)
+    assert len(traces) == 3  # inside a transformation: traced into the caller's program
+    np.testing.assert_allclose(first.ys.r_i, jitted.ys.r_i, rtol=1e-13)
+    half = V_UP / (2.0 * G)
+    assert abs(float(first.events["half"].t) - half) < 1e-9
+    assert float(second.events["half"].t) != float(first.events["half"].t)
 
 
 # --- Two events in one solver step ----------------------------------------------------------
