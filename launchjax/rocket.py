@@ -49,10 +49,15 @@ bounded at the start of the rail), until the ground impact.
 
 Burnout, where the drag changes curves (and a curve that does not end at 0 thrust stops), is
 a phase boundary, so it is located exactly. The knots of the thrust curve (kinks of the
-vector field) are left to the error control rather than declared as jump times: a clipped step
-in a segment whose start time depends on the parameters (the rail exit does) makes diffrax's
-forward-mode derivative of the step times blow up (d apogee / d drag scale came out -8.5e19
-instead of -1197 m).
+vector field) are declared as jump times (`Rocket.jump_times`), so steps end on them. They
+were once left to the error control, because a clipped step in a segment whose start time
+depends on the parameters (the rail exit's) made diffrax's forward-mode derivative of the
+step times blow up (d apogee / d drag scale -8.5e19 instead of -1197 m); segments have since
+started at constant times (`simulate`), and the derivative is right with the knots declared.
+Left undeclared, each of the LJ-M1650's 20 knots cost rejected steps and most of the solver's
+error: the shared case with RocketPy took 250 steps for 3.4 mm of apogee (154 steps for
+13 cm at 10 x looser tolerances), and takes 160 for 2.6 mm (the median of 16 dispersed
+rockets, against a 1e-5 x tighter Dopri8 flight; 2026-12-25).
 
 The rail (ECEF origin and direction, usable length) rides in the state as constant extra
 states (`RailState`), set by `RailLaunchSite.initial_state`, so a dispersed launch site moves
@@ -284,6 +289,10 @@ class Rocket(AbstractVehicle):
         x_cg = jnp.sum(masses * xs) / jnp.sum(masses)
         lateral = jnp.sum(own[:, 1] + masses * (xs - x_cg) ** 2)
         return jnp.diag(jnp.stack([jnp.sum(own[:, 0]), lateral, lateral]))
+
+    def jump_times(self) -> Array:
+        """The thrust curve's knots [s]: its slope changes there."""
+        return self.motor.jump_times()
 
     def rail_offset(self) -> Array:
         """|x_button - x_nozzle| [m]: rail length the rocket itself covers at ignition."""

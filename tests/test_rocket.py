@@ -450,3 +450,23 @@ def test_apogee_gradient_wrt_drag_scale():
         fd = (float(plus[key]) - float(minus[key])) / (2 * h)
         assert float(tangent[key]) == pytest.approx(fd, rel=1e-4), key
     assert float(tangent["apogee_h"]) < -100.0  # more drag, lower apogee
+
+
+def test_thrust_curve_knots_are_declared_and_keep_a_loose_tolerance_accurate():
+    """The rocket's jump times are its thrust curve's knots, so steps end on them instead of
+    the error control stepping across each kink. The shared case with RocketPy (20 knots)
+    at its tolerance (1000 x the defaults): apogee and its time within 1 cm and 0.1 ms of
+    a 1e-5 x tighter Dopri8 flight. Before (undeclared): 13 cm and 0.47 ms at these
+    tolerances."""
+    scenario = lj.load_scenario(builtin_scenarios()["rocketpy_shared"])
+    rocket = scenario.vehicle
+    np.testing.assert_array_equal(rocket.jump_times(), rocket.motor.times)
+
+    def apogee(**options):
+        event = scenario.simulate(**options).events["apogee"]
+        point = scenario.env.shape.geodetic(scenario.env.dcm_ei(event.t) @ event.state.r_i)
+        return float(point[2]), float(event.t)
+
+    h, t = apogee()
+    h_ref, t_ref = apogee(solver="dopri8", tolerance=scenario.tolerance.scaled(1e-5))
+    assert abs(h - h_ref) < 0.01 and abs(t - t_ref) < 1e-4, (h - h_ref, t - t_ref)
