@@ -32,6 +32,7 @@ import pytest
 from scipy.optimize import brentq
 
 import launchjax as lj
+from benchmarks.rocketpy_compare import launchjax_outcomes
 from launchjax.cli import builtin_scenarios
 from launchjax.constants import DEG
 from launchjax.motor import EngError, SolidMotor, read_eng
@@ -463,9 +464,8 @@ def test_thrust_curve_knots_are_declared_and_keep_a_loose_tolerance_accurate():
     np.testing.assert_array_equal(rocket.jump_times(), rocket.motor.times)
 
     def apogee(**options):
-        event = scenario.simulate(**options).events["apogee"]
-        point = scenario.env.shape.geodetic(scenario.env.dcm_ei(event.t) @ event.state.r_i)
-        return float(point[2]), float(event.t)
+        out = launchjax_outcomes(scenario.simulate(**options), scenario.env)
+        return out["apogee_m"], out["apogee_time_s"]
 
     h, t = apogee()
     h_ref, t_ref = apogee(solver="dopri8", tolerance=scenario.tolerance.scaled(1e-5))
