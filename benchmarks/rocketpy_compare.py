@@ -65,7 +65,7 @@ def load_case():
 def launchjax_outcomes(traj, env) -> dict:
     """Apogee (geodetic height [m]) and time [s], max speed [m/s] and rail-exit speed [m/s]."""
     apogee = traj.events["apogee"]
-    height = env.shape.geodetic(env.dcm_ei(apogee.t) @ apogee.state.r_i)[2]
+    height = env.geodetic(apogee.t, apogee.state.r_i)[2]
     rail = traj.events["rail_exit"].state
     v_rel = rail.v_i - jnp.cross(env.omega_i(), rail.r_i)
     t_peak, v_peak = traj.peak("speed_earth_m_s")

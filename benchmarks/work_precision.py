@@ -49,7 +49,7 @@ def _tolerance(scale: float) -> lj.Tolerance:
 
 
 def _altitude(env, t, y) -> float:
-    return float(env.shape.geodetic(env.dcm_ei(t) @ y.r_i)[2])
+    return float(env.geodetic(t, y.r_i)[2])
 
 
 def errors(traj, ref, env) -> dict:

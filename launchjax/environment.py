@@ -205,6 +205,12 @@ class Environment(eqx.Module):
         """C_ei(t) = R3(Omega(t)), mapping ECI-expressed vectors into ECEF."""
         return frames.dcm_ei(self.rotation_angle(t))
 
+    def geodetic(self, t, r_i) -> tuple[Array, Array, Array]:
+        """(geodetic latitude [rad], longitude [rad], height [m]) of the ECI position r_i [m]
+        at time t [s]: the shape's `geodetic` of the ECEF position C_ei(t) r_i (an event's
+        or a saved state's ground point and altitude)."""
+        return self.shape.geodetic(self.dcm_ei(t) @ r_i)
+
     def local_level(self, t, r_i) -> tuple[Array, Array, Float[Array, "3 3"]]:
         """(geodetic latitude [rad], height [m], C_ni) at the ECI position r_i [m] at time t
         [s]; C_ni maps ECI-expressed vectors into the local North-East-Down axes.

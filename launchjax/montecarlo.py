@@ -368,7 +368,7 @@ def flight_summary(
         if "ground_impact" in traj.events:
             # A flight that hit the ground: its impact point is where it did.
             rec = traj.events["ground_impact"]
-            lat_g, lon_g, _ = env.shape.geodetic(env.dcm_ei(rec.t) @ rec.state.r_i)
+            lat_g, lon_g, _ = env.geodetic(rec.t, rec.state.r_i)
             hits = hits | rec.occurred
             t_imp = jnp.where(rec.occurred, rec.t, t_imp)
             lat_imp = jnp.where(rec.occurred, lat_g, lat_imp)

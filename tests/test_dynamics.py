@@ -456,6 +456,30 @@ def test_every_channel_has_finite_derivatives_at_rest_on_the_earth():
 WIND = DirectionalWindProfile([0.0, 5e3, 2e4], [5.0, 30.0, 10.0], direction_from=4.4)
 
 
+def test_environment_geodetic_of_an_eci_position_against_pyproj():
+    """`Environment.geodetic(t, r_i)`: latitude, longitude and height of an ECI position at
+    time t. The reference: PROJ's WGS 84 geographic -> geocentric transform of the point,
+    turned into ECI by adding the Earth's rotation angle angle0 + omega t to its longitude."""
+    import pyproj  # a test dependency (tests/test_frames.py)
+
+    env = Environment.wgs84(angle0=1.3)
+    lat = np.deg2rad([28.5, -45.0, 80.0, 0.0])
+    lon = np.deg2rad([-80.6, 170.0, 12.0, -179.0])
+    h = np.array([0.0, 1.2e4, 4e5, 250.0])
+    x, y, z = pyproj.Transformer.from_crs("EPSG:4979", "EPSG:4978", always_xy=True).transform(
+        np.rad2deg(lon), np.rad2deg(lat), h
+    )
+    geodetic = jax.jit(lambda t, r_i: env.geodetic(t, r_i))
+    for k, t in enumerate([0.0, 61.5, 3600.0, 86164.1]):
+        angle = 1.3 + WGS84_OMEGA * t
+        rho = np.hypot(x[k], y[k])
+        r_i = np.array([rho * np.cos(lon[k] + angle), rho * np.sin(lon[k] + angle), z[k]])
+        lat_k, lon_k, h_k = (float(v) for v in geodetic(t, jnp.asarray(r_i)))
+        assert lat_k == pytest.approx(lat[k], abs=1e-12)
+        assert np.angle(np.exp(1j * (lon_k - lon[k]))) == pytest.approx(0.0, abs=1e-12)
+        assert h_k == pytest.approx(h[k], abs=1e-6)
+
+
 @pytest.mark.parametrize(
     "env",
     [Environment.wgs84(wind=WIND, angle0=1.3), Environment.flat(g=9.8, wind=WIND)],

@@ -573,8 +573,7 @@ def test_impact_point_matches_an_integrated_vacuum_flight():
     y5 = jax.tree.map(lambda a: a[1], traj.ys)
     iip = orbit.impact_point(y5.r_i, y5.v_i, 5.0, 3.986004418e14, radius, env)
     assert bool(iip["impacts"])
-    r_e = env.dcm_ei(hit.t) @ hit.state.r_i
-    lat, lon, _ = env.shape.geodetic(r_e)
+    lat, lon, _ = env.geodetic(hit.t, hit.state.r_i)
     assert float(iip["time_s"]) == pytest.approx(float(hit.t), abs=1e-4)
     assert float(iip["latitude_rad"]) == pytest.approx(float(lat), abs=1e-8)
     assert float(iip["longitude_rad"]) == pytest.approx(float(lon), abs=1e-8)

@@ -50,7 +50,7 @@ def test_launchjax_agrees_with_rocketpy():
     traj = scenario.simulate()
     assert traj.status_name() == "event"
     env, apogee = scenario.env, traj.events["apogee"]
-    height = env.shape.geodetic(env.dcm_ei(apogee.t) @ apogee.state.r_i)[2]
+    height = env.geodetic(apogee.t, apogee.state.r_i)[2]
     rail = traj.events["rail_exit"].state
     ours = {
         "apogee_agl_m": float(height) - elevation,
