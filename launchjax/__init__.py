@@ -110,6 +110,7 @@ from launchjax.scenario import Scenario as Scenario
 from launchjax.scenario import ScenarioError as ScenarioError
 from launchjax.scenario import load_scenario as load_scenario
 from launchjax.simulate import SOLVERS as SOLVERS
+from launchjax.simulate import STEP_CONTROLS as STEP_CONTROLS
 from launchjax.simulate import ReplayAdjoint as ReplayAdjoint
 from launchjax.simulate import Tolerance as Tolerance
 from launchjax.simulate import simulate as simulate

@@ -57,7 +57,7 @@ from launchjax.launch_site import LaunchSite
 from launchjax.launch_vehicle import LaunchVehicle
 from launchjax.massprops import LinearMassProperties
 from launchjax.numerics import check_option, output_grid, safe_atan2, safe_norm
-from launchjax.simulate import Tolerance, simulate
+from launchjax.simulate import STEP_CONTROLS, Tolerance, simulate
 from launchjax.trajectory import FlightStatus, channels, peak_to_end, with_rows
 
 __all__ = [
@@ -453,8 +453,9 @@ class MonteCarlo:
         dispersions: the `DispersionSet` (checked against the model here).
         t1: final time [s]; ts: output grid [s] for peaks and histories.
         seed: master seed (sample i uses fold_in(PRNGKey(seed), i)).
-        solver, tolerance, max_steps: as in `simulate` (under ``batching="vmap"`` keep
-            max_steps tight: a chunk runs until its slowest sample ends).
+        solver, tolerance, step_control, max_steps: as in `simulate` (under
+            ``batching="vmap"`` keep max_steps tight: a chunk runs until its slowest sample
+            ends).
         limits: flight checks that mark a sample failed.
         history_channels: `Trajectory.channels` names kept on the output grid.
         history_samples: histories are kept for the samples with index < this.
@@ -479,6 +480,7 @@ class MonteCarlo:
         seed: int = 0,
         solver: str = "tsit5",
         tolerance: Tolerance = Tolerance(),
+        step_control: str = "integral",
         max_steps: int = 4096,
         limits: Limits = Limits(),
         history_channels: Sequence[str] = (),
@@ -487,6 +489,7 @@ class MonteCarlo:
         batching: str = "map",
     ):
         check_option("batching", batching, BATCHING)
+        check_option("step_control", step_control, set(STEP_CONTROLS))
         if not isinstance(seed, int | np.integer) or not 0 <= int(seed) < 2**32:
             raise ValueError(f"seed must be an integer in [0, 2**32), got {seed!r}")
         if not isinstance(history_samples, int | np.integer) or history_samples < 0:
@@ -495,6 +498,7 @@ class MonteCarlo:
         self.dispersions = dispersions.check(model)
         self.t1, self.ts = float(t1), np.asarray(ts, dtype=float)
         self.seed, self.solver, self.tolerance = int(seed), solver, tolerance
+        self.step_control = step_control
         self.max_steps, self.limits = int(max_steps), limits
         self.history_channels = tuple(history_channels)
         self.history_samples = int(history_samples)
@@ -511,8 +515,9 @@ class MonteCarlo:
 
     def replace(self, **changes) -> MonteCarlo:
         """The same campaign with some constructor arguments changed (model, dispersions, t1,
-        ts, seed, solver, tolerance, max_steps, limits, history_channels, history_samples,
-        config, batching); a new object, so nothing compiled is shared with this one."""
+        ts, seed, solver, tolerance, step_control, max_steps, limits, history_channels,
+        history_samples, config, batching); a new object, so nothing compiled is shared with
+        this one."""
         kwargs = dict(
             model=self.model,
             dispersions=self.dispersions,
@@ -521,6 +526,7 @@ class MonteCarlo:
             seed=self.seed,
             solver=self.solver,
             tolerance=self.tolerance,
+            step_control=self.step_control,
             max_steps=self.max_steps,
             limits=self.limits,
             history_channels=self.history_channels,
@@ -538,12 +544,14 @@ class MonteCarlo:
 
     @classmethod
     def from_scenario(cls, scenario, dispersions: DispersionSet, *, output_step=1.0, **kw):
-        """A campaign over a `Scenario` (its t1, solver, tolerance; output grid `output_step`)."""
+        """A campaign over a `Scenario` (its t1, solver, tolerance, step control; output grid
+        `output_step`)."""
         if not output_step > 0:
             raise ValueError(f"output_step must be > 0, got {output_step}")
         ts = output_grid(scenario.t0, scenario.t1, output_step)
         kw.setdefault("solver", scenario.solver)
         kw.setdefault("tolerance", scenario.tolerance)
+        kw.setdefault("step_control", scenario.step_control)
         return cls(FlightModel.from_scenario(scenario), dispersions, t1=scenario.t1, ts=ts, **kw)
 
     # -- one sample, traceable --
@@ -590,6 +598,7 @@ class MonteCarlo:
             events=events,
             solver=self.solver,
             tolerance=self.tolerance,
+            step_control=self.step_control,
             max_steps=self.max_steps,
             **kwargs,
         )
@@ -711,6 +720,7 @@ class MonteCarlo:
             "ts": self.ts.tolist(),
             "solver": self.solver,
             "tolerance": dataclasses_asdict(self.tolerance),
+            "step_control": self.step_control,
             "max_steps": self.max_steps,
             "limits": dataclasses.asdict(self.limits),
             "dispersions": self.dispersions.describe(),

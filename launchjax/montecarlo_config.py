@@ -5,8 +5,9 @@ scenario (``scenario = "falcon9_ft"`` or a path relative to the file) and may re
 the scenario's top-level tables (e.g. a [wind] whose strength and direction are dispersed)::
 
     scenario = "falcon9_ft"
-    [montecarlo]   output_step_s = 1, max_steps = 4096, seed = 0, tolerance_scale (default
-                   the scenario's [simulation] one),
+    [montecarlo]   output_step_s = 1, max_steps = 4096, seed = 0, tolerance_scale and
+                   step_control = "integral" | "pi" (defaults: the scenario's [simulation]
+                   ones),
                    max_alpha_deg, alpha_qbar_floor_pa = 5000, max_qbar_alpha_kpa_deg,
                    ground_impact_fails (default: true for launch vehicles),
                    history_channels = [...], history_samples = 0,
@@ -44,7 +45,7 @@ from launchjax.dispersions import (
     Uniform,
 )
 from launchjax.montecarlo import BATCHING, Limits, MonteCarlo
-from launchjax.simulate import Tolerance
+from launchjax.simulate import STEP_CONTROLS, Tolerance
 
 __all__ = ["builtin_campaigns", "load_campaign", "parse_dispersions"]
 
@@ -212,6 +213,7 @@ def load_campaign(config, **overrides) -> MonteCarlo:
             tolerance=scenario.tolerance
             if "tolerance_scale" not in mc.data
             else Tolerance().scaled(mc.get("tolerance_scale", lo=0, strict_lo=True)),
+            step_control=mc.choice("step_control", set(STEP_CONTROLS), scenario.step_control),
             seed=mc.integer("seed", 0, lo=0, hi=2**32 - 1),
             limits=limits,
             history_channels=channels,

@@ -7,7 +7,8 @@ this edge only and converted once. Unknown keys, wrong types and out-of-range va
 Layout (every table but [vehicle] and [initial] optional)::
 
     [simulation]  t_final_s, t_start_s = 0, output_step_s = 0.1, solver = "tsit5",
-                  tolerance_scale = 1, max_steps = 16384, events = ["ground_impact"]
+                  tolerance_scale = 1, step_control = "integral" | "pi" (`simulate`),
+                  max_steps = 16384, events = ["ground_impact"]
                   (also "apogee", "apogee_terminal": the flight ends there),
                   target_orbit_altitude_m (optional: cut-off at that circular orbit's energy)
     [earth]       shape = "wgs84" | "sphere" | "flat", radius_m, rotation_rate_rad_s
@@ -52,7 +53,14 @@ from launchjax.initial import initial_state
 from launchjax.launch_site import LaunchSite
 from launchjax.numerics import output_grid
 from launchjax.rocket_config import parse_rail_site, parse_rocket
-from launchjax.simulate import SOLVERS, Tolerance, _flight, _flight_jit, with_models
+from launchjax.simulate import (
+    SOLVERS,
+    STEP_CONTROLS,
+    Tolerance,
+    _flight,
+    _flight_jit,
+    with_models,
+)
 from launchjax.trajectory import Trajectory
 from launchjax.vehicle import AbstractVehicle, RigidBody
 from launchjax.vehicle_config import parse_launch_site, parse_launch_vehicle
@@ -77,6 +85,7 @@ class Scenario:
     max_steps: int
     events: tuple
     site: LaunchSite | None = None
+    step_control: str = "integral"
 
     def options(self) -> dict:
         """The keyword arguments of `launchjax.simulate` this scenario flies with."""
@@ -86,6 +95,7 @@ class Scenario:
             ts=self.ts,
             solver=self.solver,
             tolerance=self.tolerance,
+            step_control=self.step_control,
             max_steps=self.max_steps,
             events=self.events,
         )
@@ -331,6 +341,7 @@ def parse_scenario(data: dict, name: str = "scenario") -> Scenario:
     step = sim.get("output_step_s", 0.1, lo=0, strict_lo=True)
     solver = sim.choice("solver", set(SOLVERS) - {"euler", "heun"}, "tsit5")
     tol = Tolerance().scaled(sim.get("tolerance_scale", 1.0, lo=0, strict_lo=True))
+    step_control = sim.choice("step_control", set(STEP_CONTROLS), "integral")
     max_steps = sim.integer("max_steps", 16384, lo=1)
     sim.used.add("events")
     event_names = sim.data.get("events", ["ground_impact"])
@@ -389,6 +400,7 @@ def parse_scenario(data: dict, name: str = "scenario") -> Scenario:
         max_steps=max_steps,
         events=events,
         site=site,
+        step_control=step_control,
     )
 
 

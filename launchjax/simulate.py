@@ -75,6 +75,23 @@ SOLVERS = _Solvers()
 """Solver names accepted by `simulate` (Euler and Heun only with a fixed step `dt`), each
 mapped to its diffrax class."""
 
+STEP_CONTROLS = {"integral": (0.0, 1.0), "pi": (0.4, 0.3)}
+"""`simulate`'s step-size controls by name: diffrax `PIDController`'s (pcoeff, icoeff).
+
+"integral" (the default, diffrax's own): the next step from the last step's error alone,
+h_new = h (1 / err)^(1/k) (k the solver's error order, times a safety factor 0.9). "pi":
+Gustafsson's proportional-integral control, h_new = h (1 / err)^(0.7/k) (err_prev / 1)^(0.4/k)
+(Hairer and Wanner, Solving ODEs II, section IV.2), which also weighs how the error changed.
+Where the steps are bounded by the method's stability rather than its accuracy (a fast
+eigenvalue of a closed loop, e.g. an actuator lag under an attitude law: the Falcon 9 burn's
+-6.6 /s), integral control cycles: a step grows past the stability limit, its error jumps,
+it is rejected, the next is too short. PI control settles near the limit. Measured
+(falcon9_ft campaign, 64 samples, Tsit5, 2-core VM, 2026-12-25): at 3e4 x the default
+tolerances 377 steps a flight on average against integral control's 449 at the campaign's
+earlier 1000 x, for a cut-off altitude 3.6 against 2.2 cm (medians) from a 10 x reference;
+at 1000 x, where accuracy bounds part of the flight, PI control took 12 % more steps than
+integral control, so it is not the default."""
+
 
 class ReplayAdjoint(eqx.Module):
     """Reverse mode through the solver's accepted steps, replayed backwards from their saved
@@ -129,10 +146,13 @@ class Tolerance(eqx.Module):
         return optx.rms_norm(scaled)
 
 
-def _validate(y0, *, t0, t1, ts, solver, dt, dt0, max_steps, events, jump_ts, **_):
+def _validate(y0, *, t0, t1, ts, solver, step_control, dt, dt0, max_steps, events, jump_ts, **_):
     """Raise ValueError, naming the argument, for options `simulate` cannot fly (those of
     them that are concrete)."""
     check_option("solver", solver, set(SOLVERS))
+    check_option("step_control", step_control, set(STEP_CONTROLS))
+    if dt is not None and step_control != "integral":
+        raise ValueError(f"step_control={step_control!r} needs adaptive stepping: give dt=None")
     if solver in ("euler", "heun") and dt is None:
         raise ValueError(f"solver={solver!r} has no error estimate: give a fixed step dt")
     if not isinstance(max_steps, int) or max_steps < 1:
@@ -179,6 +199,7 @@ def simulate(
     events: Sequence[AbstractEvent] = (GroundImpact(),),
     solver: str = "tsit5",
     tolerance: Tolerance = Tolerance(),
+    step_control: str = "integral",
     dt=None,
     dt0=None,
     max_steps: int = 16384,
@@ -196,6 +217,10 @@ def simulate(
         events: events to detect; terminal ones end the flight (default: ground impact).
         solver: one of `SOLVERS`.
         tolerance: per-component absolute error tolerances (adaptive stepping).
+        step_control: how adaptive steps are sized from the error estimates, one of
+            `STEP_CONTROLS`: "integral" (default) or "pi", proportional-integral control,
+            for flights whose steps the solver's stability bounds (a fast closed loop) at
+            loose tolerances (see `STEP_CONTROLS`).
         dt: fixed step [s]; when given, no adaptive step control, and steps are not shortened
             to land on jump times (the vehicle's, e.g. throttle knots, or `jump_ts`): a
             discontinuity inside a step is integrated across, at the step's accuracy.
@@ -228,6 +253,7 @@ def simulate(
         events=tuple(events),
         solver=solver,
         tolerance=tolerance,
+        step_control=step_control,
         dt=dt,
         dt0=dt0,
         max_steps=max_steps,
@@ -278,7 +304,22 @@ def with_models(traj: Trajectory, vehicle, env) -> Trajectory:
 
 
 def _integrate(
-    vehicle, env, y0, *, t1, t0, ts, events, solver, tolerance, dt, dt0, max_steps, jump_ts, adjoint
+    vehicle,
+    env,
+    y0,
+    *,
+    t1,
+    t0,
+    ts,
+    events,
+    solver,
+    tolerance,
+    step_control,
+    dt,
+    dt0,
+    max_steps,
+    jump_ts,
+    adjoint,
 ) -> Trajectory:
     """The flight (`simulate`), its arguments checked."""
     # diffrax and the parts of the solve made of its classes are imported at the first call,
@@ -298,7 +339,10 @@ def _integrate(
 
     flat = _Flat.of(y0)
     if dt is None:
-        controller = diffrax.PIDController(rtol=0.0, atol=1.0, norm=_FlatNorm(tolerance, flat))
+        pcoeff, icoeff = STEP_CONTROLS[step_control]
+        controller = diffrax.PIDController(
+            rtol=0.0, atol=1.0, pcoeff=pcoeff, icoeff=icoeff, norm=_FlatNorm(tolerance, flat)
+        )
         jumps = [jnp.ravel(vehicle.jump_times())]
         if jump_ts is not None:
             jumps.append(jnp.ravel(jnp.asarray(jump_ts, dtype=float)))

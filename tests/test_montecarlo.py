@@ -729,6 +729,10 @@ def test_replace_keeps_every_other_setting(mc):
     assert (new.max_steps, new.history_samples, mc.max_steps) == (256, 2, 512)
     for name in ("model", "dispersions", "t1", "seed", "solver", "tolerance", "limits", "config"):
         assert getattr(new, name) == getattr(mc, name), name
+    assert new.step_control == mc.step_control == "integral"
+    assert mc.replace(step_control="pi").describe()["step_control"] == "pi"
+    with pytest.raises(ValueError, match="step_control must be one of"):
+        mc.replace(step_control="p")
     assert np.array_equal(new.ts, mc.ts) and new.history_channels == mc.history_channels
     assert new._compiled == {}  # its own programs
     with pytest.raises(TypeError, match="unknown arguments \\['chunk'\\]"):

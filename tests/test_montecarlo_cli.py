@@ -19,6 +19,7 @@ from launchjax.dispersions import Occurrence, TruncatedNormal
 from launchjax.montecarlo import SampleStatus
 from launchjax.montecarlo_config import builtin_campaigns, load_campaign
 from launchjax.scenario import ScenarioError
+from launchjax.simulate import Tolerance
 from launchjax.wind import DirectionalWindProfile
 
 DEG = np.pi / 180.0
@@ -58,6 +59,8 @@ def test_builtin_campaign_parses_with_its_dispersions():
     assert isinstance(mc.model.env.wind, DirectionalWindProfile)
     assert float(mc.model.env.wind.scale) == 0.0
     assert mc.limits.max_alpha == pytest.approx(15 * DEG)
+    # Its steps are bounded by stability: PI step control at loose tolerances (the file).
+    assert mc.step_control == "pi" and mc.tolerance == Tolerance().scaled(3e4)
     # 400 kPa deg is 6981 Pa rad: the summaries' unit (max_qbar_alpha_pa_rad), shown in
     # kPa deg by the report (before, the limit was 400e3 / DEG, 3283 x too large: never hit).
     assert mc.limits.max_qbar_alpha == pytest.approx(400e3 * np.pi / 180)
@@ -100,6 +103,10 @@ def _campaign(tmp_path, extra: str) -> str:
         (
             '[montecarlo]\nbatching = "pmap"\n',
             r"montecarlo.batching = 'pmap' must be one of \['map', 'vmap'\]",
+        ),
+        (
+            '[montecarlo]\nstep_control = "PI"\n',
+            r"montecarlo.step_control = 'PI' must be one of \['integral', 'pi'\]",
         ),
         ('[montecarlo]\nhistory_channels = ["altitude_km"]\n', "altitude_km"),
         (

@@ -133,6 +133,11 @@ ERRORS = {
         ["landing"],
         ["simulation.events", "'landing'", "ground_impact"],
     ),
+    "bad step control": (
+        "simulation.step_control",
+        "pid",
+        ["simulation.step_control", "'pid'", "['integral', 'pi']"],
+    ),
 }
 
 

@@ -27,7 +27,8 @@ import pytest
 
 import launchjax  # noqa: F401  (turns on float64)
 from launchjax import quaternion as quat
-from launchjax.atmosphere import Vacuum
+from launchjax.aero import RateDamping
+from launchjax.atmosphere import ExponentialAtmosphere, Vacuum
 from launchjax.dynamics import FlightState
 from launchjax.environment import Environment
 from launchjax.events import AltitudeCrossing, Apogee, ConditionEvent, GroundImpact
@@ -363,6 +364,68 @@ def test_rejects_unknown_solver(pad):
     veh, env, y0 = pad
     with pytest.raises(ValueError, match="solver"):
         simulate(veh, env, y0, t1=1.0, solver="rk45")
+
+
+def test_rejects_an_unknown_step_control_and_one_with_a_fixed_step(pad):
+    veh, env, y0 = pad
+    with pytest.raises(ValueError, match=r"step_control must be one of \['integral', 'pi'\]"):
+        simulate(veh, env, y0, t1=1.0, step_control="PI")
+    with pytest.raises(ValueError, match="step_control='pi' needs adaptive stepping"):
+        simulate(veh, env, y0, t1=1.0, step_control="pi", dt=0.1)
+
+
+def _qmul(a, b):
+    """Hamilton product of scalar-first quaternions (numpy, for the closed forms)."""
+    a0, a1, a2, a3 = a
+    b0, b1, b2, b3 = b
+    return np.array(
+        [
+            a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3,
+            a0 * b1 + a1 * b0 + a2 * b3 - a3 * b2,
+            a0 * b2 - a1 * b3 + a2 * b0 + a3 * b1,
+            a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0,
+        ]
+    )
+
+
+def test_pi_step_control_settles_at_the_stability_limit_of_a_stiff_roll_decay():
+    """A body flying at constant speed in air of constant density, rolling under linear rate
+    damping only: p' = -lambda p, lambda = -qbar S b^2 C_lp / (2 V I_xx) = 50 /s, so
+    p = p0 exp(-lambda t) and the roll angle is p0 / lambda (1 - exp(-lambda t)). After the
+    first 0.1 s the solution is ~0 and Tsit5's steps are bounded by its stability alone
+    (h lambda >= -3.5: at least 286 steps in 20 s). Integral step control cycles there (a
+    step past the limit is rejected, the next is short); PI control settles near it, in fewer
+    steps. Both agree with the closed form to the tolerances."""
+    rho, speed, area, span, i_xx, p0, clp, t1 = 1.0, 100.0, 1.0, 2.0, 10.0, 2.0, -5.0, 20.0
+    lam = -(0.5 * rho * speed**2) * area * span**2 * clp / (2 * speed * i_xx)
+    assert lam == pytest.approx(50.0)
+    env = Environment.flat(g=0.0, atmosphere=ExponentialAtmosphere(rho, 1e12))
+    vehicle = RigidBody(100.0, [i_xx, 20.0, 20.0], RateDamping(area, span, 1.0, clp, 0.0, 0.0))
+    y0 = initial_state(
+        env,
+        latitude=0.0,
+        longitude=0.0,
+        altitude=1000.0,
+        mass=100.0,
+        velocity_ned=[speed, 0.0, 0.0],
+        body_rates=(p0, 0.0, 0.0),
+    )
+    ts = jnp.array([0.0, 0.02, 0.05, 0.1, t1])
+    tolerance = Tolerance().scaled(1e4)  # rates 1e-5 rad/s, quaternion 1e-5
+    steps = {}
+    for control in ("integral", "pi"):
+        traj = simulate(
+            vehicle, env, y0, t1=t1, ts=ts, events=(), tolerance=tolerance, step_control=control
+        )
+        assert traj.status_name() == "ok"
+        steps[control] = int(traj.num_steps)
+        for k, t in enumerate(np.asarray(ts)):
+            phi = p0 / lam * (1.0 - np.exp(-lam * t))
+            q_exact = _qmul(np.asarray(y0.q_ib), [np.cos(phi / 2), np.sin(phi / 2), 0.0, 0.0])
+            np.testing.assert_allclose(traj.ys.w_b[k], [p0 * np.exp(-lam * t), 0, 0], atol=2e-5)
+            np.testing.assert_allclose(traj.ys.q_ib[k], q_exact, atol=1e-6)
+    assert steps["integral"] > 20.0 * lam / 3.6  # bounded by stability, not accuracy
+    assert steps["pi"] < 0.9 * steps["integral"], steps
 
 
 @pytest.mark.parametrize("ts", [[-0.5, 0.5], [0.0, 1.5], [0.5, 0.2], [0.0, np.nan, 1.0]])
