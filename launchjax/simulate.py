@@ -79,9 +79,10 @@ STEP_CONTROLS = {"integral": (0.0, 1.0), "pi": (0.4, 0.3)}
 """`simulate`'s step-size controls by name: diffrax `PIDController`'s (pcoeff, icoeff).
 
 "integral" (the default, diffrax's own): the next step from the last step's error alone,
-h_new = h (1 / err)^(1/k) (k the solver's error order, times a safety factor 0.9). "pi":
-Gustafsson's proportional-integral control, h_new = h (1 / err)^(0.7/k) (err_prev / 1)^(0.4/k)
-(Hairer and Wanner, Solving ODEs II, section IV.2), which also weighs how the error changed.
+h_new = h (1 / err)^(1/k) (err the step's scaled error estimate, k the order of that
+estimate, times a safety factor 0.9). "pi": Gustafsson's proportional-integral control,
+h_new = h (1 / err)^(0.7/k) err_prev^(0.4/k) (Hairer and Wanner, Solving ODEs II, section
+IV.2), which also weighs how the error changed since the last step.
 Where the steps are bounded by the method's stability rather than its accuracy (a fast
 eigenvalue of a closed loop, e.g. an actuator lag under an attitude law: the Falcon 9 burn's
 -6.6 /s), integral control cycles: a step grows past the stability limit, its error jumps,
@@ -89,8 +90,8 @@ it is rejected, the next is too short. PI control settles near the limit. Measur
 (falcon9_ft campaign, 64 samples, Tsit5, 2-core VM, 2026-12-25): at 3e4 x the default
 tolerances 377 steps a flight on average against integral control's 449 at the campaign's
 earlier 1000 x, for a cut-off altitude 3.6 against 2.2 cm (medians) from a 10 x reference;
-at 1000 x, where accuracy bounds part of the flight, PI control took 12 % more steps than
-integral control, so it is not the default."""
+at 1000 x, where accuracy bounds part of the flight, PI control took 9 % more steps than
+integral control (490 against 449), so it is not the default."""
 
 
 class ReplayAdjoint(eqx.Module):
