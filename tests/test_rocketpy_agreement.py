@@ -14,11 +14,10 @@ The scenario file must also be what the export script writes from its `CASE` tod
 
 import pathlib
 
-import jax.numpy as jnp
 import pytest
 
 import launchjax as lj
-from benchmarks.rocketpy_compare import load_case
+from benchmarks.rocketpy_compare import launchjax_outcomes, load_case
 from launchjax.cli import builtin_scenarios
 
 pytest.importorskip("rocketpy")
@@ -49,16 +48,12 @@ def test_launchjax_agrees_with_rocketpy():
     scenario = lj.load_scenario(builtin_scenarios()["rocketpy_shared"])
     traj = scenario.simulate()
     assert traj.status_name() == "event"
-    env, apogee = scenario.env, traj.events["apogee"]
-    height = env.geodetic(apogee.t, apogee.state.r_i)[2]
-    rail = traj.events["rail_exit"].state
+    out = launchjax_outcomes(traj, scenario.env)  # as the benchmark reads them
     ours = {
-        "apogee_agl_m": float(height) - elevation,
-        "apogee_time_s": float(apogee.t),
-        "max_speed_m_s": float(traj.peak("speed_earth_m_s")[1]),
-        "rail_exit_speed_m_s": float(
-            jnp.linalg.norm(rail.v_i - jnp.cross(env.omega_i(), rail.r_i))
-        ),
+        "apogee_agl_m": out["apogee_m"] - elevation,
+        "apogee_time_s": out["apogee_time_s"],
+        "max_speed_m_s": out["max_speed_m_s"],
+        "rail_exit_speed_m_s": out["rail_exit_speed_m_s"],
     }
     for key, margin in MARGINS.items():
         error = abs(ours[key] / theirs[key] - 1)

@@ -24,6 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 import launchjax  # noqa: F401  (turns on float64)
 from launchjax import quaternion as quat
@@ -374,20 +375,6 @@ def test_rejects_an_unknown_step_control_and_one_with_a_fixed_step(pad):
         simulate(veh, env, y0, t1=1.0, step_control="pi", dt=0.1)
 
 
-def _qmul(a, b):
-    """Hamilton product of scalar-first quaternions (numpy, for the closed forms)."""
-    a0, a1, a2, a3 = a
-    b0, b1, b2, b3 = b
-    return np.array(
-        [
-            a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3,
-            a0 * b1 + a1 * b0 + a2 * b3 - a3 * b2,
-            a0 * b2 - a1 * b3 + a2 * b0 + a3 * b1,
-            a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0,
-        ]
-    )
-
-
 def test_pi_step_control_settles_at_the_stability_limit_of_a_stiff_roll_decay():
     """A body flying at constant speed in air of constant density, rolling under linear rate
     damping only: p' = -lambda p, lambda = -qbar S b^2 C_lp / (2 V I_xx) = 50 /s, so
@@ -421,7 +408,12 @@ def test_pi_step_control_settles_at_the_stability_limit_of_a_stiff_roll_decay():
         steps[control] = int(traj.num_steps)
         for k, t in enumerate(np.asarray(ts)):
             phi = p0 / lam * (1.0 - np.exp(-lam * t))
-            q_exact = _qmul(np.asarray(y0.q_ib), [np.cos(phi / 2), np.sin(phi / 2), 0.0, 0.0])
+            # y0's attitude followed by the roll phi about body x (SciPy's composition is the
+            # Hamilton product; its quaternions are scalar-last).
+            rolled = Rotation.from_quat(np.roll(np.asarray(y0.q_ib), -1)) * Rotation.from_rotvec(
+                [phi, 0.0, 0.0]
+            )
+            q_exact = np.roll(rolled.as_quat(), 1)
             np.testing.assert_allclose(traj.ys.w_b[k], [p0 * np.exp(-lam * t), 0, 0], atol=2e-5)
             np.testing.assert_allclose(traj.ys.q_ib[k], q_exact, atol=1e-6)
     assert steps["integral"] > 20.0 * lam / 3.6  # bounded by stability, not accuracy
