@@ -63,6 +63,61 @@ class SortedJumps(diffrax.ClipStepSizeController):
         )
 
 
+class Resuming(diffrax.AbstractAdaptiveStepSizeController):
+    """diffrax's `PIDController`, resuming its own step size after a step cut short.
+
+    diffrax's `ClipStepSizeController` cuts a step to end on the next jump time, and the
+    `PIDController` inside it sizes the following step from the step taken (t1 - t0 of the
+    cut step, grown at most `factormax` = 10 x). After a cut to a small fraction of the step
+    it asked for, the step size needs several steps to grow back. The worst case is a segment
+    of `simulate` that starts just before a jump: the rocket's burnout event is found one ULP
+    before the thrust curve's last knot (both at 3.9 s in the shared RocketPy case), so the
+    coast's first step was cut to 4e-16 s and the next 14 steps grew it 10 x each, to 0.1 s.
+
+    Here, when an accepted step was shorter than the step this controller proposed for it and
+    the PID controller's growth for the next is capped at `factormax` (so the cut, not the
+    error, sized it), the next step is that proposal. Its error is still checked: a step
+    after a jump that the new vector field needs shorter is rejected and shortened as usual.
+    Every other step is the `PIDController`'s. Measured (2-core VM, 2026-12-25): the shared
+    RocketPy case's 32 dispersed rockets 162.7 -> 147.5 steps a flight, their apogees as far
+    from a 1e-5 x tighter Dopri8 flight (median 2.9 -> 2.7 mm); a chunk of 256 in 0.91 x the
+    time (paired rounds in one process); the Falcon 9 campaign's steps unchanged (377.0).
+    """
+
+    controller: diffrax.PIDController
+
+    @property
+    def rtol(self):
+        return self.controller.rtol
+
+    @property
+    def atol(self):
+        return self.controller.atol
+
+    @property
+    def norm(self):
+        return self.controller.norm
+
+    def wrap(self, direction):
+        return Resuming(self.controller.wrap(direction))
+
+    def init(self, terms, t0, t1, y0, dt0, args, func, error_order):
+        t_next, inner = self.controller.init(terms, t0, t1, y0, dt0, args, func, error_order)
+        return t_next, (inner, jax.lax.stop_gradient(t_next - t0))
+
+    def adapt_step_size(self, t0, t1, y0, y1_candidate, args, y_error, error_order, state):
+        inner, proposed = state
+        keep, next_t0, next_t1, made_jump, inner, result = self.controller.adapt_step_size(
+            t0, t1, y0, y1_candidate, args, y_error, error_order, inner
+        )
+        dt = next_t1 - next_t0
+        capped = dt >= 0.999 * self.controller.factormax * (t1 - t0)
+        resume = keep & (t1 - t0 < proposed) & capped
+        next_t1 = jnp.where(resume, next_t0 + jnp.maximum(dt, proposed), next_t1)
+        proposed = jax.lax.stop_gradient(next_t1 - next_t0)
+        return keep, next_t0, next_t1, made_jump, (inner, proposed), result
+
+
 def sort_by_rank(x):
     """`jnp.sort` of a short 1-D array without XLA's sort: each element goes to its rank
     (the number of elements before it in sorted order, ties by position), by comparisons,

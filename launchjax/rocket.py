@@ -178,10 +178,13 @@ class RocketAerodynamics(AbstractAerodynamics):
         v = air.v_air_b + jnp.cross(air.w_air_b, r)
         lateral = v * _LATERAL
         speed = safe_norm(v, axis=1)
-        alpha = safe_atan2(safe_norm(lateral, axis=1), v[:, 0])
+        across = safe_norm(lateral, axis=1)
+        alpha = safe_atan2(across, v[:, 0])
         # |v|^2 alpha e_lat = |v| (alpha / sin alpha) v_lat: exact derivative at alpha = 0.
         # (The series only near 0: near pi, tail first, alpha / sin alpha is large.)
-        sin_a = jnp.sin(alpha)
+        # sin alpha = |v_lat| / |v|, not jnp.sin(alpha): libm's sin of the three surfaces'
+        # angles was 16 % of a flight of the shared RocketPy case (perf, 2026-12-25).
+        sin_a = across / jnp.where(speed > 0, speed, 1.0)
         big = (sin_a > 1e-4) | (alpha > 1.0)
         ratio = jnp.where(big, alpha / jnp.where(big, sin_a, 1.0), 1.0 + alpha**2 / 6.0)
         cn_a = interp1d(air.mach, self.lift_mach, self.cn_alpha.T)

@@ -341,8 +341,10 @@ def _integrate(
     flat = _Flat.of(y0)
     if dt is None:
         pcoeff, icoeff = STEP_CONTROLS[step_control]
-        controller = diffrax.PIDController(
-            rtol=0.0, atol=1.0, pcoeff=pcoeff, icoeff=icoeff, norm=_FlatNorm(tolerance, flat)
+        controller = solve.Resuming(
+            diffrax.PIDController(
+                rtol=0.0, atol=1.0, pcoeff=pcoeff, icoeff=icoeff, norm=_FlatNorm(tolerance, flat)
+            )
         )
         jumps = [jnp.ravel(vehicle.jump_times())]
         if jump_ts is not None:

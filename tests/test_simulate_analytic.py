@@ -420,6 +420,44 @@ def test_pi_step_control_settles_at_the_stability_limit_of_a_stiff_roll_decay():
     assert steps["pi"] < 0.9 * steps["integral"], steps
 
 
+def test_a_flight_that_starts_just_before_a_jump_time_resumes_its_step_size():
+    """Linear roll damping at lambda = 2 /s (p = p0 exp(-lambda t), accuracy-bound steps),
+    started one ULP before a declared jump time, as `simulate`'s segment after an event
+    found just before a jump starts (the rocket's burnout, one ULP before its thrust curve's
+    last knot). The first step is cut to one ULP; the next resumes the step the controller
+    asked for (`launchjax._solve.Resuming`), so the flight takes the steps it takes without
+    the jump, not ~14 more growing 10 x each from 1e-16 s (diffrax's `PIDController` alone:
+    the following step is sized from the cut one). Both on the closed form."""
+    rho, speed, area, span, i_xx, p0, clp = 1.0, 100.0, 1.0, 2.0, 10.0, 2.0, -0.2
+    lam = -(0.5 * rho * speed**2) * area * span**2 * clp / (2 * speed * i_xx)
+    assert lam == pytest.approx(2.0)
+    env = Environment.flat(g=0.0, atmosphere=ExponentialAtmosphere(rho, 1e12))
+    vehicle = RigidBody(100.0, [i_xx, 20.0, 20.0], RateDamping(area, span, 1.0, clp, 0.0, 0.0))
+    t_jump, t1 = 1.0, 4.0
+    t0 = float(np.nextafter(t_jump, 0.0))
+    y0 = initial_state(
+        env,
+        latitude=0.0,
+        longitude=0.0,
+        altitude=1000.0,
+        mass=100.0,
+        velocity_ned=[speed, 0.0, 0.0],
+        body_rates=(p0, 0.0, 0.0),
+        t0=t0,
+    )
+    ts = jnp.linspace(t0, t1, 5)
+    options = dict(t0=t0, t1=t1, ts=ts, events=(), tolerance=Tolerance().scaled(100.0))
+    steps = {}
+    for name, jumps in (("no jump", None), ("jump one ULP in", [t_jump])):
+        traj = simulate(vehicle, env, y0, jump_ts=jumps, **options)
+        assert traj.status_name() == "ok"
+        steps[name] = int(traj.num_steps)
+        p_exact = p0 * np.exp(-lam * (np.asarray(ts) - t0))
+        np.testing.assert_allclose(traj.ys.w_b[:, 0], p_exact, atol=1e-6)
+    assert steps["no jump"] > 10, steps  # sized by the error, not by the interval
+    assert steps["jump one ULP in"] <= steps["no jump"] + 2, steps
+
+
 @pytest.mark.parametrize("ts", [[-0.5, 0.5], [0.0, 1.5], [0.5, 0.2], [0.0, np.nan, 1.0]])
 def test_rejects_ts_outside_interval(pad, ts):
     veh, env, y0 = pad

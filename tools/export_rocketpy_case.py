@@ -233,7 +233,7 @@ def scenario_text(case: dict, rocket) -> str:
         "[simulation]",
         "t_final_s = 60.0",
         "output_step_s = 0.05",
-        "tolerance_scale = 1000.0  # 3 mm of apogee (160 steps); 1 m is the model difference",
+        "tolerance_scale = 1000.0  # 3 mm of apogee (152 steps); 1 m is the model difference",
         'events = ["apogee_terminal"]',
         "",
         "[launch_site]",
