@@ -79,9 +79,10 @@ class Resuming(diffrax.AbstractAdaptiveStepSizeController):
     error, sized it), the next step is that proposal. Its error is still checked: a step
     after a jump that the new vector field needs shorter is rejected and shortened as usual.
     Every other step is the `PIDController`'s. Measured (2-core VM, 2026-12-25): the shared
-    RocketPy case's 32 dispersed rockets 162.7 -> 147.5 steps a flight, their apogees as far
-    from a 1e-5 x tighter Dopri8 flight (median 2.9 -> 2.7 mm); a chunk of 256 in 0.91 x the
-    time (paired rounds in one process); the Falcon 9 campaign's steps unchanged (377.0).
+    RocketPy case's 32 dispersed rockets 162.7 -> 147.5 steps a flight, their apogees from a
+    1e-5 x tighter Dopri8 flight median 2.9 -> 2.7 mm, at most 8.6 -> 12.4 mm; a chunk of 256
+    in 0.91 x the time (paired rounds in one process); the Falcon 9 campaign's steps
+    unchanged (samples 0-63: 376.98 -> 376.95 a flight).
     """
 
     controller: diffrax.PIDController

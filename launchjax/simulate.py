@@ -227,8 +227,10 @@ def simulate(
             discontinuity inside a step is integrated across, at the step's accuracy.
         dt0: initial step for adaptive stepping (default: chosen by diffrax).
         max_steps: maximum steps per segment; reaching it gives status `max_steps`.
-        jump_ts: known discontinuity times of the vector field [s] (stepped to exactly);
-            only with adaptive stepping (no `dt`).
+        jump_ts: known discontinuity times of the vector field [s] (stepped to exactly;
+            the step after one cut short to land there resumes the step size the error
+            control asked for, `launchjax._solve.Resuming`); only with adaptive stepping
+            (no `dt`).
         adjoint: how derivatives go through the solve: a diffrax adjoint (default (None):
             `diffrax.RecursiveCheckpointAdjoint()`; `diffrax.ForwardMode()` for forward mode,
             jvp/jacfwd), or `ReplayAdjoint()` (reverse mode, faster where max_steps is tight).
