@@ -375,17 +375,12 @@ def test_rejects_an_unknown_step_control_and_one_with_a_fixed_step(pad):
         simulate(veh, env, y0, t1=1.0, step_control="pi", dt=0.1)
 
 
-def test_pi_step_control_settles_at_the_stability_limit_of_a_stiff_roll_decay():
-    """A body flying at constant speed in air of constant density, rolling under linear rate
-    damping only: p' = -lambda p, lambda = -qbar S b^2 C_lp / (2 V I_xx) = 50 /s, so
-    p = p0 exp(-lambda t) and the roll angle is p0 / lambda (1 - exp(-lambda t)). After the
-    first 0.1 s the solution is ~0 and Tsit5's steps are bounded by its stability alone
-    (h lambda >= -3.5: at least 286 steps in 20 s). Integral step control cycles there (a
-    step past the limit is rejected, the next is short); PI control settles near it, in fewer
-    steps. Both agree with the closed form to the tolerances."""
-    rho, speed, area, span, i_xx, p0, clp, t1 = 1.0, 100.0, 1.0, 2.0, 10.0, 2.0, -5.0, 20.0
+def _roll_decay(clp, t0=0.0):
+    """A body flying at 100 m/s in air of constant density 1 kg/m^3, rolling at p0 = 2 rad/s
+    under linear rate damping only: p' = -lambda p, lambda = -qbar S b^2 C_lp / (2 V I_xx).
+    Returns (lambda, p0, env, vehicle, y0 at t0)."""
+    rho, speed, area, span, i_xx, p0 = 1.0, 100.0, 1.0, 2.0, 10.0, 2.0
     lam = -(0.5 * rho * speed**2) * area * span**2 * clp / (2 * speed * i_xx)
-    assert lam == pytest.approx(50.0)
     env = Environment.flat(g=0.0, atmosphere=ExponentialAtmosphere(rho, 1e12))
     vehicle = RigidBody(100.0, [i_xx, 20.0, 20.0], RateDamping(area, span, 1.0, clp, 0.0, 0.0))
     y0 = initial_state(
@@ -396,7 +391,21 @@ def test_pi_step_control_settles_at_the_stability_limit_of_a_stiff_roll_decay():
         mass=100.0,
         velocity_ned=[speed, 0.0, 0.0],
         body_rates=(p0, 0.0, 0.0),
+        t0=t0,
     )
+    return lam, p0, env, vehicle, y0
+
+
+def test_pi_step_control_settles_at_the_stability_limit_of_a_stiff_roll_decay():
+    """A body rolling under linear rate damping only (`_roll_decay`), lambda = 50 /s, so
+    p = p0 exp(-lambda t) and the roll angle is p0 / lambda (1 - exp(-lambda t)). After the
+    first 0.1 s the solution is ~0 and Tsit5's steps are bounded by its stability alone
+    (h lambda >= -3.5: at least 286 steps in 20 s). Integral step control cycles there (a
+    step past the limit is rejected, the next is short); PI control settles near it, in fewer
+    steps. Both agree with the closed form to the tolerances."""
+    t1 = 20.0
+    lam, p0, env, vehicle, y0 = _roll_decay(clp=-5.0)
+    assert lam == pytest.approx(50.0)
     ts = jnp.array([0.0, 0.02, 0.05, 0.1, t1])
     tolerance = Tolerance().scaled(1e4)  # rates 1e-5 rad/s, quaternion 1e-5
     steps = {}
@@ -428,23 +437,10 @@ def test_a_flight_that_starts_just_before_a_jump_time_resumes_its_step_size():
     asked for (`launchjax._solve.Resuming`), so the flight takes the steps it takes without
     the jump, not ~14 more growing 10 x each from 1e-16 s (diffrax's `PIDController` alone:
     the following step is sized from the cut one). Both on the closed form."""
-    rho, speed, area, span, i_xx, p0, clp = 1.0, 100.0, 1.0, 2.0, 10.0, 2.0, -0.2
-    lam = -(0.5 * rho * speed**2) * area * span**2 * clp / (2 * speed * i_xx)
-    assert lam == pytest.approx(2.0)
-    env = Environment.flat(g=0.0, atmosphere=ExponentialAtmosphere(rho, 1e12))
-    vehicle = RigidBody(100.0, [i_xx, 20.0, 20.0], RateDamping(area, span, 1.0, clp, 0.0, 0.0))
     t_jump, t1 = 1.0, 4.0
     t0 = float(np.nextafter(t_jump, 0.0))
-    y0 = initial_state(
-        env,
-        latitude=0.0,
-        longitude=0.0,
-        altitude=1000.0,
-        mass=100.0,
-        velocity_ned=[speed, 0.0, 0.0],
-        body_rates=(p0, 0.0, 0.0),
-        t0=t0,
-    )
+    lam, p0, env, vehicle, y0 = _roll_decay(clp=-0.2, t0=t0)
+    assert lam == pytest.approx(2.0)
     ts = jnp.linspace(t0, t1, 5)
     options = dict(t0=t0, t1=t1, ts=ts, events=(), tolerance=Tolerance().scaled(100.0))
     steps = {}
