@@ -184,9 +184,13 @@ class RocketAerodynamics(AbstractAerodynamics):
         # (The series only near 0: near pi, tail first, alpha / sin alpha is large.)
         # sin alpha = |v_lat| / |v|, not jnp.sin(alpha): libm's sin of the three surfaces'
         # angles was 16 % of a flight of the shared RocketPy case (perf, 2026-12-25).
+        # Exactly tail first (v_lat = 0, alpha = pi) the lift's direction is undefined and
+        # v_lat is 0: the ratio is left finite (pi) there, so the lift is 0, not 0 / 0.
         sin_a = across / jnp.where(speed > 0, speed, 1.0)
         big = (sin_a > 1e-4) | (alpha > 1.0)
-        ratio = jnp.where(big, alpha / jnp.where(big, sin_a, 1.0), 1.0 + alpha**2 / 6.0)
+        ratio = jnp.where(
+            big, alpha / jnp.where(big & (sin_a > 0), sin_a, 1.0), 1.0 + alpha**2 / 6.0
+        )
         cn_a = interp1d(air.mach, self.lift_mach, self.cn_alpha.T)
         lift = (-0.5 * air.density * self.area * cn_a * speed * ratio)[:, None] * lateral
         return force + jnp.sum(lift, axis=0), moment + jnp.sum(jnp.cross(r, lift), axis=0)
