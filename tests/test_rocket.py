@@ -254,13 +254,13 @@ def test_jet_damping_and_tail_first_lift_against_rocketpy_closed_forms():
             lift = 0.5 * 1.2 * (v @ v) * 0.01 * 6.0 * alpha
             # (1e-8: sin(alpha) of alpha = pi - 1e-8 holds pi's rounding, 1e-16 / 1e-8.)
             assert float(-force[1]) == pytest.approx(lift, rel=1e-7), (axial, lateral)
+
     # Exactly along the axis, tail first too: no lift, and a finite derivative.
+    def lift_force(v):
+        air = air_data(v, 1.2, 340.0, jnp.zeros(3), jnp.zeros(3))
+        return surface.loads_at(air, jnp.zeros(3), False)[0]
+
     for axial in (-100.0, 100.0):
-
-        def lift_force(v):
-            air = air_data(v, 1.2, 340.0, jnp.zeros(3), jnp.zeros(3))
-            return surface.loads_at(air, jnp.zeros(3), False)[0]
-
         v = jnp.array([axial, 0.0, 0.0])
         assert np.all(np.asarray(lift_force(v))[1:] == 0.0), axial
         assert np.all(np.isfinite(np.asarray(jax.jacrev(lift_force)(v)))), axial
