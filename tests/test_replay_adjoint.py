@@ -14,6 +14,7 @@ events, the Falcon 9 ascent's first 20 s (a pitch kick from 8 to 18 s).
 
 from __future__ import annotations
 
+import functools
 import os
 import pathlib
 import subprocess
@@ -69,12 +70,27 @@ def _projectile(p, adjoint, **kwargs):
 P0 = jnp.array([40.0, 60.0, 0.4, 5.5, 9.5])  # apogee at 5.7 s, impact at 11.6 s
 
 
-def _both(p, **kwargs):
+CASES = {
+    # Tsit5 and the events: the apogee mid-flight, the impact past t1 (no impact).
+    "tsit5": dict(events=(Apogee(), GroundImpact())),
+    # Tsit5, the impact within the flight: its step ends at the event's interpolated state.
+    "impact": dict(events=(GroundImpact(),), tolerance=Tolerance().scaled(10.0)),
+    "bosh3-fixed": dict(events=(Apogee(),), solver="bosh3", dt=0.05),  # fixed steps
+    "euler": dict(events=(), solver="euler", dt=0.01),  # no tableau: diffrax's own step, transposed
+}
+"""`_projectile`'s options per case."""
+
+
+@functools.cache
+def _jacobian(adjoint, case: str):
+    """The compiled Jacobian of `_projectile` for one adjoint and case (of `CASES`): compiled
+    once in a test session (two tests use the checkpointed "tsit5" one)."""
+    return jax.jit(jax.jacrev(lambda p: _projectile(p, adjoint, **CASES[case])))
+
+
+def _both(p, case: str):
     """(replayed, checkpointed) Jacobians of `_projectile` at p."""
-    return tuple(
-        np.asarray(jax.jit(jax.jacrev(lambda p, a=adjoint: _projectile(p, a, **kwargs)))(p))
-        for adjoint in (ReplayAdjoint(), CHECKPOINTED)
-    )
+    return tuple(np.asarray(_jacobian(a, case)(p)) for a in (ReplayAdjoint(), CHECKPOINTED))
 
 
 def _assert_same(replayed, checkpointed, rtol, loose=None):
@@ -92,23 +108,12 @@ def _assert_same(replayed, checkpointed, rtol, loose=None):
     assert np.max(excess) <= 1.0, np.unravel_index(np.argmax(excess), excess.shape)
 
 
-@pytest.mark.parametrize(
-    "kwargs",
-    [
-        # Tsit5 and the events: the apogee mid-flight, the impact past t1 (no impact).
-        dict(events=(Apogee(), GroundImpact())),
-        # Tsit5, the impact within the flight: its step ends at the event's interpolated state.
-        dict(events=(GroundImpact(),), tolerance=Tolerance().scaled(10.0)),
-        dict(events=(Apogee(),), solver="bosh3", dt=0.05),  # fixed steps
-        dict(events=(), solver="euler", dt=0.01),  # no tableau: diffrax's own step, transposed
-    ],
-    ids=["tsit5", "impact", "bosh3-fixed", "euler"],
-)
-def test_replayed_gradient_is_the_checkpointed_one(kwargs):
-    impact = kwargs.get("events") == (GroundImpact(),)
+@pytest.mark.parametrize("case", CASES)
+def test_replayed_gradient_is_the_checkpointed_one(case):
+    impact = case == "impact"
     p = P0.at[4].set(20.0) if impact else P0
-    replayed, checkpointed = _both(p, **kwargs)
-    if impact or "dt" in kwargs:
+    replayed, checkpointed = _both(p, case)
+    if impact or "dt" in CASES[case]:
         # The impact ends the flight before t1: t1 moves nothing. With a fixed step the last
         # step is cut to end at t1, and diffrax differentiates that cut (and gives the
         # states before it derivatives w.r.t. t1 too, ~1e-5, which finite differences of a
@@ -143,44 +148,45 @@ VMAPPED_CHECKPOINTED = """
 import equinox, diffrax  # before launchjax: equinox's errors raise (EQX_ON_ERROR unset)
 import sys
 sys.path.insert(0, "tests")
-import jax, jax.numpy as jnp, numpy as np
-from test_replay_adjoint import CHECKPOINTED, P0, _projectile
-from launchjax.events import Apogee, GroundImpact
-# Lanes: t1 before the impact (two of them), the impact within the flight, a higher launch.
-ps = jnp.stack([P0, P0.at[4].set(13.0), P0.at[4].set(9.0), P0.at[1].set(80.0).at[4].set(13.0)])
-f = jax.jacrev(lambda p: _projectile(p, CHECKPOINTED, events=(Apogee(), GroundImpact())))
-batched = np.asarray(jax.jit(jax.vmap(f))(ps))
-single = jax.jit(f)
-for i, p in enumerate(ps):
-    own = np.asarray(single(p))
-    difference = np.max(np.abs(batched[i] - own)) / np.max(np.abs(own))
-    print(int(np.isnan(batched[i]).sum()), float(difference))
+import jax, numpy as np
+from test_replay_adjoint import CASES, CHECKPOINTED, LANES, _projectile
+f = jax.jacrev(lambda p: _projectile(p, CHECKPOINTED, **CASES["tsit5"]))
+np.save(sys.argv[1], np.asarray(jax.jit(jax.vmap(f))(LANES)))
 """
 
+LANES = jnp.stack([P0, P0.at[4].set(13.0), P0.at[4].set(9.0), P0.at[1].set(80.0).at[4].set(13.0)])
+"""Launches whose flights end differently: t1 before the impact (two of them), the impact
+within the flight, a higher launch."""
 
-def test_checkpointed_reverse_mode_of_a_vmapped_batch_is_each_flights_under_raising_checks():
+
+def test_checkpointed_reverse_mode_of_a_vmapped_batch_is_each_flights_under_raising_checks(
+    tmp_path,
+):
     """diffrax's own reverse mode (`simulate`'s default) through a vmapped batch whose lanes
     end differently (at t1, before and after the apogee, and at the impact), in a process
     that imported equinox before launchjax, so that equinox's runtime errors raise: each
-    lane's Jacobian is its own flight's. Before the event conditions kept their derivative
-    w.r.t. time (`_solve.diffrax_event`), diffrax's implicit derivative of its event root
-    find solved 0 / 0: here that raised ("A linear solver returned non-finite"), and with
-    errors as NaN the three lanes that did not end at an event came back all NaN."""
+    lane's Jacobian is its own flight's (flown here, one at a time, the "tsit5" case's
+    program). Before the event conditions kept their derivative w.r.t. time
+    (`_solve.diffrax_event`), diffrax's implicit derivative of its event root find solved
+    0 / 0: in that process it raised ("A linear solver returned non-finite"), and with errors
+    as NaN the three lanes that did not end at an event came back all NaN."""
     env = {k: v for k, v in os.environ.items() if k != "EQX_ON_ERROR"}
     root = pathlib.Path(__file__).resolve().parents[1]
+    out = tmp_path / "batched.npy"
     proc = subprocess.run(
-        [sys.executable, "-c", VMAPPED_CHECKPOINTED],
+        [sys.executable, "-c", VMAPPED_CHECKPOINTED, str(out)],
         env=env,
         cwd=root,
         capture_output=True,
         text=True,
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
-    rows = [line.split() for line in proc.stdout.strip().splitlines()]
-    assert len(rows) == 4
-    for nans, difference in rows:
-        assert int(nans) == 0
-        assert float(difference) <= 1e-10
+    batched = np.load(out)
+    assert batched.shape[0] == len(LANES) and not np.any(np.isnan(batched))
+    single = _jacobian(CHECKPOINTED, "tsit5")
+    for lane, p in zip(batched, LANES):
+        own = np.asarray(single(p))
+        assert np.max(np.abs(lane - own)) <= 1e-10 * np.max(np.abs(own))
 
 
 @pytest.mark.slow  # two reverse-mode compiles of the launch vehicle's flight (~60 s)
@@ -247,10 +253,10 @@ def test_final_state_moves_with_t1_at_the_flow():
             events=(GroundImpact(),),
             adjoint=adjoint,
         )
-        return jnp.concatenate([traj.y_final.r_i, traj.y_final.v_i, traj.t_final[None]])
+        out = jnp.concatenate([traj.y_final.r_i, traj.y_final.v_i, traj.t_final[None]])
+        return out, out
 
-    out = np.asarray(jax.jit(end)(9.5))
-    d = np.asarray(jax.jit(jax.jacrev(end))(9.5))
+    d, out = map(np.asarray, jax.jit(jax.jacrev(end, has_aux=True))(9.5))
     # diffrax differentiates the last step, cut to end at t1: f to that step's error
     # (measured 4e-12 relative; the replay gives f itself).
     np.testing.assert_allclose(d[:3], out[3:6], rtol=1e-10)
