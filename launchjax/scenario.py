@@ -42,7 +42,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from launchjax import aero, atmosphere, frames, gravity, programs, wind
+from launchjax import aero, atmosphere, frames, gravity, wind
 from launchjax._toml import ScenarioError
 from launchjax._toml import Table as _Table
 from launchjax.constants import DEG, NESC_J2, NESC_MU, NESC_OMEGA, WGS84_A, WGS84_MU, WGS84_OMEGA
@@ -53,14 +53,7 @@ from launchjax.initial import initial_state
 from launchjax.launch_site import LaunchSite
 from launchjax.numerics import output_grid
 from launchjax.rocket_config import parse_rail_site, parse_rocket
-from launchjax.simulate import (
-    SOLVERS,
-    STEP_CONTROLS,
-    Tolerance,
-    _flight,
-    _flight_jit,
-    with_models,
-)
+from launchjax.simulate import SOLVERS, STEP_CONTROLS, Tolerance, simulate_stored
 from launchjax.trajectory import Trajectory
 from launchjax.vehicle import AbstractVehicle, RigidBody
 from launchjax.vehicle_config import parse_launch_site, parse_launch_vehicle
@@ -109,8 +102,7 @@ class Scenario:
         """
         kwargs = self.options() | overrides
         y0 = self.y0 if y0 is None else y0
-        traj = programs.call("simulate", _flight, _flight_jit, self.vehicle, self.env, y0, **kwargs)
-        return with_models(traj, self.vehicle, self.env)
+        return simulate_stored(self.vehicle, self.env, y0, **kwargs)
 
 
 def _earth(t: _Table):

@@ -32,6 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from launchjax import programs
 from launchjax.constants import WGS84_A
 from launchjax.dynamics import DiagnosticsView, FlightState, vector_field
 from launchjax.environment import Environment
@@ -279,17 +280,39 @@ def _flight(vehicle, env, y0, **options) -> Trajectory:
     (without them its call took 10.4 against 11.1 ms, NESC case 06's 1.6 against 1.8 ms;
     medians of 101 on the 2-core VM, 2026-12-14).
     """
-    bound = inspect.signature(simulate).bind(vehicle, env, y0, **options)
-    bound.apply_defaults()
-    options = {k: v for k, v in bound.arguments.items() if k not in ("vehicle", "env", "y0")}
-    options["events"] = tuple(options["events"])
-    _validate(y0, **options)
+    options = _checked_options(vehicle, env, y0, **options)
     traj = _integrate(vehicle, env, y0, **options)
     return dataclasses.replace(traj, vehicle=None, env=None)
 
 
 _flight_jit = eqx.filter_jit(_flight)
 """`_flight` compiled once per structure (arrays traced; numbers and options static)."""
+
+
+def _checked_options(vehicle, env, y0, **options) -> dict:
+    """`simulate`'s options with its defaults filled in, checked (`_validate`)."""
+    bound = inspect.signature(simulate).bind(vehicle, env, y0, **options)
+    bound.apply_defaults()
+    options = {k: v for k, v in bound.arguments.items() if k not in ("vehicle", "env", "y0")}
+    options["events"] = tuple(options["events"])
+    _validate(y0, **options)
+    return options
+
+
+def simulate_stored(vehicle: AbstractVehicle, env: Environment, y0: FlightState, **options):
+    """`simulate`, its program kept in the program store while the compilation cache is on
+    (`launchjax.programs`): a later process flying the same structure loads it instead of
+    tracing. What `Scenario.simulate` and `launchjax run` fly.
+
+    The options are checked here, on the host, at every call: a program loaded from the store
+    (or reused by a later call of the same structure) is not traced, so the check inside
+    `_flight` would not run, and arrays (output times, say) of the right shape but wrong
+    values would fly (decreasing output times gave infinite states and status ok).
+    """
+    require_x64()
+    _checked_options(vehicle, env, y0, **options)
+    traj = programs.call("simulate", _flight, _flight_jit, vehicle, env, y0, **options)
+    return with_models(traj, vehicle, env)
 
 
 def with_models(traj: Trajectory, vehicle, env) -> Trajectory:

@@ -72,6 +72,24 @@ def test_stored_channels_are_the_traced_ones(nesc):
     assert (programs.store_dir() / f"{programs.program_key('channels', args, {})}.out").is_file()
 
 
+def test_options_are_checked_when_the_program_is_not_traced(nesc):
+    """A program from the store (or reused for a second call of the same structure) is not
+    traced, so `simulate`'s checks inside it do not run: they run before it. Output times of
+    the stored program's shape but decreasing flew, with infinite states and status ok."""
+    nesc.simulate()  # the program stored and loaded
+    ts = np.asarray(nesc.ts)
+    with pytest.raises(ValueError, match="ts must be non-decreasing"):
+        nesc.simulate(ts=ts[::-1].copy())
+    with pytest.raises(ValueError, match="ts must be non-decreasing"):
+        nesc.simulate(ts=ts + 1.0)  # past t1
+    with pytest.raises(ValueError, match="ts must be finite"):
+        nesc.simulate(ts=np.where(ts == ts[3], np.nan, ts))
+    y0 = nesc.y0
+    bad = eqx.tree_at(lambda y: y.m, y0, np.asarray(np.nan))
+    with pytest.raises(ValueError, match="y0.m"):
+        nesc.simulate(bad)
+
+
 def test_keys_see_every_static_value_and_the_arrays_shapes(nesc):
     again = launchjax.load_scenario(builtin_scenarios()["nesc_06"])
     assert _key(again) == _key(nesc)
