@@ -299,7 +299,9 @@ def _checked_options(vehicle, env, y0, **options) -> dict:
     return options
 
 
-def simulate_stored(vehicle: AbstractVehicle, env: Environment, y0: FlightState, **options):
+def simulate_stored(
+    vehicle: AbstractVehicle, env: Environment, y0: FlightState, **options
+) -> Trajectory:
     """`simulate`, its program kept in the program store while the compilation cache is on
     (`launchjax.programs`): a later process flying the same structure loads it instead of
     tracing. What `Scenario.simulate` and `launchjax run` fly.
