@@ -5,6 +5,7 @@ Every error names the key path, the value and what is allowed.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 
@@ -80,7 +81,10 @@ class Table:
                 raise ScenarioError(f"{self._key(key)} is required (one of {sorted(allowed)})")
             return default
         value = self.data[key]
-        if value not in allowed:
+        # (A list or table is no choice: `in` would raise TypeError for it on a set. And 1
+        # is not true: `1 in {True, False}` holds, so the type must be an allowed one too.)
+        same_type = any(type(value) is type(a) for a in allowed)
+        if isinstance(value, list | dict) or not same_type or value not in allowed:
             raise ScenarioError(f"{self._key(key)} = {value!r} must be one of {sorted(allowed)}")
         return value
 
@@ -101,6 +105,17 @@ class Table:
         if not isinstance(items, list):
             raise ScenarioError(f"{self._key(key)} must be an array of tables ([[{key}]])")
         return [Table(item, f"{self._key(key)}[{i}]") for i, item in enumerate(items)]
+
+    @contextlib.contextmanager
+    def naming(self):
+        """Within it, a ValueError (a model's own check, e.g. knots not increasing) becomes a
+        ScenarioError that names this table's key path."""
+        try:
+            yield
+        except ScenarioError:
+            raise
+        except ValueError as err:
+            raise ScenarioError(f"{self.path}: {err}") from err
 
     def done(self):
         unknown = set(self.data) - self.used

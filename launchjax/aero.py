@@ -282,6 +282,7 @@ class WindAxisTables(AbstractAerodynamics):
         self.tables = jnp.stack(
             [_table(n, t, shape) for n, t in zip(names, (cl, cd, cy, cll, cm, cn))]
         )
+        check_nonnegative("cd", cd)  # drag, along -v: a negative C_D is thrust
         for name, value in (("area", area), ("span", span), ("chord", chord)):
             check_positive(name, value)
         self.area, self.span, self.chord = (jnp.asarray(x, float) for x in (area, span, chord))

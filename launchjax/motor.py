@@ -113,7 +113,11 @@ def read_eng(source: str | os.PathLike) -> EngData:
         text, where = source, "<eng text>"
     else:
         path = pathlib.Path(source)
-        text, where = path.read_text(), str(path)
+        where = str(path)
+        try:
+            text = path.read_text()
+        except UnicodeDecodeError as err:
+            raise EngError(f"{where}: not a text file ({err})") from err
     header, points, comments = None, [], []
     for number, raw in enumerate(text.splitlines(), start=1):
         line, semicolon, comment = raw.partition(";")

@@ -321,8 +321,21 @@ def check_option(name: str, value, allowed) -> None:
         raise ValueError(f"{name} must be one of {sorted(allowed)!r}, got {value!r}")
 
 
-def output_grid(t0: float, t1: float, step: float) -> np.ndarray:
+MAX_OUTPUT_TIMES = 1_000_000
+"""The most output times `output_grid` makes (a flight's saved states are ~20 floats each: a
+million of them are 160 MB, before the diagnostics computed from them)."""
+
+
+def output_grid(t0: float, t1: float, step: float, where: str = "step") -> np.ndarray:
     """Output times t0, t0 + step, ... and t1 itself: the last interval is shorter when the
-    span is not a whole number of steps (within round-off, 1e-9 of a step)."""
+    span is not a whole number of steps (within round-off, 1e-9 of a step).
+
+    Raises ValueError, naming `where`, when that is more than `MAX_OUTPUT_TIMES` times
+    (before the array is made: a step of 1e-9 s over a flight asked for hundreds of GB)."""
     n = max(math.ceil((t1 - t0) / step - 1e-9), 0)
+    if not n < MAX_OUTPUT_TIMES:
+        raise ValueError(
+            f"{where} = {step!r} gives {n + 1:.3g} output times over [{t0}, {t1}] s: "
+            f"at most {MAX_OUTPUT_TIMES} (a step >= {(t1 - t0) / (MAX_OUTPUT_TIMES - 1):.3g} s)"
+        )
     return np.minimum(t0 + step * np.arange(n + 1), t1)

@@ -135,6 +135,10 @@ class RocketAerodynamics(AbstractAerodynamics):
         check_knots("drag_mach", drag_mach, cd_power_off, "cd_power_off")
         cd_power_on = cd_power_off if cd_power_on is None else cd_power_on
         check_knots("drag_mach", drag_mach, cd_power_on, "cd_power_on")
+        # Drag opposes the airspeed: a negative coefficient would be thrust (a table's sign
+        # error flew to 8.5 x the apogee).
+        check_nonnegative("cd_power_off", cd_power_off)
+        check_nonnegative("cd_power_on", cd_power_on)
         check_knots("lift_mach", lift_mach)
         n_lift = np.shape(lift_mach)[0]
         x_cp = jnp.asarray(x_cp, dtype=float).reshape(-1)

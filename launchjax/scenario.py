@@ -12,8 +12,9 @@ Layout (every table but [vehicle] and [initial] optional)::
                   (also "apogee", "apogee_terminal": the flight ends there),
                   target_orbit_altitude_m (optional: cut-off at that circular orbit's energy)
     [earth]       shape = "wgs84" | "sphere" | "flat", radius_m, rotation_rate_rad_s
-    [gravity]     model = "zonal" | "j2" | "point_mass" | "uniform", mu_m3_s2, radius_m,
-                  j (list, zonal; required with the nesc preset), j2, g_m_s2 (uniform)
+    [gravity]     model = "zonal" | "j2" | "point_mass" | "uniform", mu_m3_s2 (not uniform),
+                  radius_m (zonal, j2), j (list, zonal; required with the nesc preset), j2,
+                  g_m_s2 (uniform); another model's key is refused
     [atmosphere]  model = "us76" | "exponential" | "vacuum", density_kg_m3, scale_height_m,
                   temperature_k
     [wind]        model = "none" | "constant" | "profile" | "linear_shear" |
@@ -25,7 +26,8 @@ Layout (every table but [vehicle] and [initial] optional)::
                   `vehicle_config`; type = "rocket", with a rail [launch_site]: `rocket_config`)
     [[vehicle.aero]] type = "constant_drag" | "rate_damping" | "axisymmetric" | "wind_axis"
                   and that model's keys (see `_AERO`)
-    [initial]     latitude_deg, longitude_deg, altitude_m, velocity_ned_m_s,
+    [initial]     latitude_deg, longitude_deg, altitude_m (with ground_impact: above the
+                  ground, or on it climbing), velocity_ned_m_s,
                   euler_ned_deg (yaw, pitch, roll), body_rates_deg_s,
                   rates_relative_to = "inertial" | "earth"
 
@@ -51,9 +53,9 @@ from launchjax.environment import EllipsoidEarth, Environment, FlatEarth
 from launchjax.events import Apogee, GroundImpact, OrbitInsertion
 from launchjax.initial import initial_state
 from launchjax.launch_site import LaunchSite
-from launchjax.numerics import output_grid
+from launchjax.numerics import check_knots, output_grid
 from launchjax.rocket_config import parse_rail_site, parse_rocket
-from launchjax.simulate import SOLVERS, STEP_CONTROLS, Tolerance, simulate_stored
+from launchjax.simulate import MAX_STEPS, SOLVERS, STEP_CONTROLS, Tolerance, simulate_stored
 from launchjax.trajectory import Trajectory
 from launchjax.vehicle import AbstractVehicle, RigidBody
 from launchjax.vehicle_config import parse_launch_site, parse_launch_vehicle
@@ -132,8 +134,12 @@ def _gravity(t: _Table, preset: str, flat: bool):
     if model == "uniform" and not flat:
         # Uniform gravity points along -x: down on the flat Earth only (x is its up).
         raise ScenarioError("gravity.model = 'uniform' needs earth.shape = 'flat'")
-    mu = t.get("mu_m3_s2", NESC_MU if preset == "nesc" else WGS84_MU, lo=0, strict_lo=True)
-    radius = t.get("radius_m", WGS84_A, lo=0, strict_lo=True)
+    # Each model reads only its own keys: the others are then unknown keys (`done`), not
+    # silently unused (a radius given to point-mass gravity, mu to uniform gravity).
+    if model != "uniform":
+        mu = t.get("mu_m3_s2", NESC_MU if preset == "nesc" else WGS84_MU, lo=0, strict_lo=True)
+    if model in ("zonal", "j2"):
+        radius = t.get("radius_m", WGS84_A, lo=0, strict_lo=True)
     if model == "zonal":
         if preset == "nesc" and "j" not in t.data:
             # The check cases define mu and J2 only; WGS 84's J2..J4 would mix two models.
@@ -184,6 +190,11 @@ def _wind_vector(t: _Table, quantity: str, unit: str, shape) -> np.ndarray:
 
 
 def _wind(t: _Table):
+    with t.naming():
+        return _wind_model(t)
+
+
+def _wind_model(t: _Table):
     model = t.choice(
         "model", {"none", "constant", "profile", "linear_shear", "directional_profile"}, "none"
     )
@@ -196,15 +207,12 @@ def _wind(t: _Table):
         out = wind.WindProfile(h, _wind_vector(t, "velocity", "m_s", (len(h), 3)))
     elif model == "directional_profile":
         h = t.vector("altitudes_m", (None,))
-        try:
-            out = wind.DirectionalWindProfile(
-                h,
-                t.vector("speed_m_s", (len(h),)),
-                t.get("direction_from_deg", 0.0, lo=-360, hi=360) * DEG,
-                t.get("scale", 1.0, lo=0),
-            )
-        except ValueError as err:
-            raise ScenarioError(f"wind: {err}") from err
+        out = wind.DirectionalWindProfile(
+            h,
+            t.vector("speed_m_s", (len(h),)),
+            t.get("direction_from_deg", 0.0, lo=-360, hi=360) * DEG,
+            t.get("scale", 1.0, lo=0),
+        )
     else:
         out = wind.LinearShearWind(
             _wind_vector(t, "velocity", "m_s", (3,)),
@@ -232,9 +240,17 @@ def _rate_damping(t):
     )
 
 
+def _knots_deg(t: _Table, key: str) -> np.ndarray:
+    """Knots given in degrees [rad], checked as given (the model would show radians)."""
+    deg = t.vector(key, (None,))
+    with t.naming():
+        check_knots(key, deg)
+    return deg * DEG
+
+
 def _axisymmetric(t):
     mach = t.vector("mach", (None,))
-    alpha = t.vector("alpha_total_deg", (None,)) * DEG
+    alpha = _knots_deg(t, "alpha_total_deg")
     shape = (len(mach), len(alpha))
     return aero.AxisymmetricTables(
         mach=mach,
@@ -247,8 +263,8 @@ def _axisymmetric(t):
 
 
 def _wind_axis(t):
-    alpha = t.vector("alpha_deg", (None,)) * DEG
-    beta = t.vector("beta_deg", (None,)) * DEG
+    alpha = _knots_deg(t, "alpha_deg")
+    beta = _knots_deg(t, "beta_deg")
     mach = t.vector("mach", (None,))
     shape = (len(alpha), len(beta), len(mach))
     names = ("cl", "cd", "cy", "cll", "cm", "cn")
@@ -273,7 +289,9 @@ _AERO: dict[str, Callable] = {
 
 
 def _aero_table(t: _Table):
-    model = _AERO[t.choice("type", set(_AERO))](t)
+    kind = t.choice("type", set(_AERO))
+    with t.naming():
+        model = _AERO[kind](t)
     t.done()
     return model
 
@@ -303,17 +321,29 @@ def _vehicle(t: _Table):
         raise ScenarioError(f"vehicle: {err}") from err
 
 
-def _initial(t: _Table, env: Environment, mass: float, t0: float):
+def _initial(t: _Table, env: Environment, mass: float, t0: float, ground=None):
+    """The initial state; `ground`: the altitude [m] of a ground-impact event, if any."""
     lat = t.get("latitude_deg", lo=-90, hi=90) * DEG
     lon = t.get("longitude_deg", lo=-360, hi=360) * DEG
     h = t.get("altitude_m", lo=-1e4, hi=1e8)
+    v_ned = t.vector("velocity_ned_m_s", (3,), (0.0, 0.0, 0.0))
+    # The impact is a crossing of the ground from above: a flight that starts below it, or
+    # on it and not climbing, would fly on underground with the event never happening.
+    if ground is not None and (h < ground or (h == ground and not v_ned[2] < 0)):
+        raise ScenarioError(
+            f"{t._key('altitude_m')} = {h} is {'below' if h < ground else 'at'} the ground of "
+            f"the ground_impact event ({ground} m){'' if h < ground else ' and not climbing'}: "
+            "the impact could not be detected. Start above the ground, or on it climbing "
+            "(velocity_ned_m_s down component < 0), or leave ground_impact out of "
+            "simulation.events"
+        )
     y0 = initial_state(
         env,
         latitude=lat,
         longitude=lon,
         altitude=h,
         mass=mass,
-        velocity_ned=t.vector("velocity_ned_m_s", (3,), (0.0, 0.0, 0.0)),
+        velocity_ned=v_ned,
         euler_ned=t.vector("euler_ned_deg", (3,), (0.0, 0.0, 0.0)) * DEG,
         body_rates=t.vector("body_rates_deg_s", (3,), (0.0, 0.0, 0.0)) * DEG,
         rates_relative_to=t.choice("rates_relative_to", {"inertial", "earth"}, "inertial"),
@@ -334,7 +364,7 @@ def parse_scenario(data: dict, name: str = "scenario") -> Scenario:
     solver = sim.choice("solver", set(SOLVERS) - {"euler", "heun"}, "tsit5")
     tol = Tolerance().scaled(sim.get("tolerance_scale", 1.0, lo=0, strict_lo=True))
     step_control = sim.choice("step_control", set(STEP_CONTROLS), "integral")
-    max_steps = sim.integer("max_steps", 16384, lo=1)
+    max_steps = sim.integer("max_steps", 16384, lo=1, hi=MAX_STEPS)
     sim.used.add("events")
     event_names = sim.data.get("events", ["ground_impact"])
     known = {
@@ -342,8 +372,17 @@ def parse_scenario(data: dict, name: str = "scenario") -> Scenario:
         "apogee": Apogee,
         "apogee_terminal": lambda: Apogee(terminal=True),
     }
-    if not isinstance(event_names, list) or any(e not in known for e in event_names):
+    if not isinstance(event_names, list) or any(
+        not isinstance(e, str) or e not in known for e in event_names
+    ):
         raise ScenarioError(f"simulation.events = {event_names!r}: allowed items {sorted(known)}")
+    # "apogee" and "apogee_terminal" are one event (named apogee), terminal or not.
+    named = [known[e]().name for e in event_names]
+    if len(set(named)) != len(named):
+        raise ScenarioError(
+            f"simulation.events = {event_names!r}: each event at most once "
+            "('apogee' and 'apogee_terminal' are the same event)"
+        )
     insertion = sim.get("target_orbit_altitude_m", None, lo=0)
     sim.done()
     preset, shape, rate = _earth(top.table("earth"))
@@ -375,9 +414,13 @@ def parse_scenario(data: dict, name: str = "scenario") -> Scenario:
         y0 = site.initial_state(env, vehicle, t0)
     else:
         vehicle = _vehicle(vehicle_table)
-        y0 = _initial(top.table("initial"), env, float(vehicle.mass), t0)
+        ground = next((e.altitude for e in events if isinstance(e, GroundImpact)), None)
+        y0 = _initial(top.table("initial"), env, float(vehicle.mass), t0, ground)
     top.done()
-    ts = output_grid(t0, t1, step)
+    try:
+        ts = output_grid(t0, t1, step, where="simulation.output_step_s")
+    except ValueError as err:
+        raise ScenarioError(str(err)) from err
     return Scenario(
         name=name,
         title=title,

@@ -37,11 +37,17 @@ from launchjax.constants import WGS84_A
 from launchjax.dynamics import DiagnosticsView, FlightState, vector_field
 from launchjax.environment import Environment
 from launchjax.events import AbstractEvent, EventRecord, GroundImpact
-from launchjax.numerics import check_finite, check_option, is_concrete, require_x64
+from launchjax.numerics import (
+    check_finite,
+    check_option,
+    check_positive,
+    is_concrete,
+    require_x64,
+)
 from launchjax.trajectory import FlightStatus, Trajectory
 from launchjax.vehicle import AbstractVehicle
 
-__all__ = ["simulate", "Tolerance", "SOLVERS", "ReplayAdjoint"]
+__all__ = ["simulate", "Tolerance", "SOLVERS", "MAX_STEPS", "ReplayAdjoint"]
 
 
 class _Solvers(Mapping):
@@ -148,6 +154,11 @@ class Tolerance(eqx.Module):
         return optx.rms_norm(scaled)
 
 
+MAX_STEPS = 100_000_000
+"""The largest `max_steps` (per segment): a flight that long takes minutes per segment; and
+diffrax's step counter overflowed on a value near 2**63 (an OverflowError from its loop)."""
+
+
 def _validate(y0, *, t0, t1, ts, solver, step_control, dt, dt0, max_steps, events, jump_ts, **_):
     """Raise ValueError, naming the argument, for options `simulate` cannot fly (those of
     them that are concrete)."""
@@ -157,8 +168,8 @@ def _validate(y0, *, t0, t1, ts, solver, step_control, dt, dt0, max_steps, event
         raise ValueError(f"step_control={step_control!r} needs adaptive stepping: give dt=None")
     if solver in ("euler", "heun") and dt is None:
         raise ValueError(f"solver={solver!r} has no error estimate: give a fixed step dt")
-    if not isinstance(max_steps, int) or max_steps < 1:
-        raise ValueError(f"max_steps must be a positive int, got {max_steps!r}")
+    if not isinstance(max_steps, int) or not 1 <= max_steps <= MAX_STEPS:
+        raise ValueError(f"max_steps must be an int in [1, {MAX_STEPS}], got {max_steps!r}")
     for name, value in (("t0", t0), ("t1", t1), ("dt", dt), ("dt0", dt0)):
         if value is not None:
             check_finite(name, value)
@@ -182,10 +193,9 @@ def _validate(y0, *, t0, t1, ts, solver, step_control, dt, dt0, max_steps, event
         raise ValueError("events must be AbstractEvent instances")
     if len(set(names)) != len(names):
         raise ValueError(f"event names must be unique, got {names}")
-    for name, leaf in zip(
-        ("r_i", "v_i", "q_ib", "w_b", "m"), (y0.r_i, y0.v_i, y0.q_ib, y0.w_b, y0.m)
-    ):
+    for name, leaf in zip(("r_i", "v_i", "q_ib", "w_b"), (y0.r_i, y0.v_i, y0.q_ib, y0.w_b)):
         check_finite(f"y0.{name}", leaf)
+    check_positive("y0.m", y0.m)  # (a mass <= 0 flew, its accelerations reversed)
     for path, leaf in jax.tree_util.tree_leaves_with_path(y0.extra):
         check_finite(f"y0.extra{jax.tree_util.keystr(path)}", leaf)
 

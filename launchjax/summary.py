@@ -40,6 +40,9 @@ def summarize(traj) -> dict:
     def peak(name):  # `Trajectory.peak`, on the channels computed once above
         return (float(x) for x in peak_to_end(traj.ts, ch[name], valid, traj.t_final, end[name]))
 
+    def largest(name):  # over the rows and the end (a flight that ended at t0 has no rows)
+        return float(np.max(np.append(ch[name][valid], end[name])))
+
     t_q, q = peak("qbar_pa")
     t_qa, qa = peak("qbar_alpha_pa_rad")
     # Mach at the refined peak time: interpolated between the output rows around it.
@@ -51,8 +54,8 @@ def summarize(traj) -> dict:
         "solver_steps": int(traj.num_steps),
         "max_q": {"t_s": t_q, "qbar_pa": q, "mach": float(mach_q)},
         "max_q_alpha": {"t_s": t_qa, "qbar_alpha_pa_rad": qa},
-        "max_alpha_total_rad": float(ch["alpha_total_rad"][valid].max()),
-        "max_gimbal_delta_rad": float(ch["gimbal_delta_rad"][valid].max()),
+        "max_alpha_total_rad": largest("alpha_total_rad"),
+        "max_gimbal_delta_rad": largest("gimbal_delta_rad"),
         "events": {
             name: {"occurred": bool(rec.occurred), "t_s": float(rec.t)}
             for name, rec in sorted(

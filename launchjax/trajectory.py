@@ -261,9 +261,10 @@ def downrange(latitude, longitude, env) -> Array:
 
 @jax.jit
 def peak_to_end(ts, values, valid, t_end, value_end) -> tuple[Array, Array]:
-    """`peak` over the valid samples, or (t_end, value_end) where that is larger."""
+    """`peak` over the valid samples, or (t_end, value_end) where that is larger or there is
+    no valid sample (a flight that ended at its start)."""
     t_peak, y_peak = peak(ts, values, valid)
-    end = value_end > y_peak
+    end = (value_end > y_peak) | ~jnp.any(valid)
     return jnp.where(end, t_end, t_peak), jnp.where(end, value_end, y_peak)
 
 

@@ -173,7 +173,14 @@ def _guidance(t: Table, plane_normal_i) -> AbstractGuidance:
         )
     elif kind == "pitch_program":
         times = t.vector("times_s", (None,))
-        out = PitchProgram(plane_normal_i, times, t.vector("elevation_deg", (len(times),)) * DEG)
+        elevation = t.vector("elevation_deg", (len(times),))
+        if not np.all(np.abs(elevation) <= 90):
+            raise ScenarioError(
+                f"{t._key('elevation_deg')} = {elevation.tolist()} must be within [-90, 90] deg "
+                "(above the local horizontal)"
+            )
+        with t.naming():
+            out = PitchProgram(plane_normal_i, times, elevation * DEG)
     else:
         out = LinearTangent(
             plane_normal_i,

@@ -321,6 +321,13 @@ def _const_tables(cl=0.0, cd=0.0, cy=0.0, cll=0.0, cm=0.0, cn=0.0):
     return [np.full(W_SHAPE, c) for c in (cl, cd, cy, cll, cm, cn)]
 
 
+def _random_tables():
+    """Six random coefficient tables, C_D's >= 0 (`WindAxisTables` refuses a negative drag)."""
+    tables = [RNG.normal(size=W_SHAPE) for _ in range(6)]
+    tables[1] = np.abs(tables[1])
+    return tables
+
+
 def test_wind_axis_drag_along_minus_x_at_zero_angles():
     model = _wind_model(_const_tables(cl=0.4, cd=0.3, cy=0.2))
     speed = 0.5 * SOUND
@@ -368,7 +375,7 @@ def _wind_axes(alpha, beta):
 
 
 def test_wind_axis_trilinear_against_scipy():
-    tables = [RNG.normal(size=W_SHAPE) for _ in range(6)]
+    tables = _random_tables()
     model = _wind_model(tables)  # r_ref at the CG below: moments are the reference moments
     refs = [RegularGridInterpolator((W_ALPHA, W_BETA, W_MACH), t) for t in tables]
     points = np.column_stack(
@@ -482,6 +489,7 @@ def test_axisymmetric_bad_inputs(kw, name):
         (dict(chord=np.nan), "chord"),
         (dict(r_ref=np.zeros(2)), "r_ref"),
         (dict(r_ref=[0.0, np.inf, 0.0]), "r_ref"),
+        (dict(cd=-np.ones(W_SHAPE)), "cd"),  # drag along -v: before, accepted (thrust)
     ],
 )
 def test_wind_axis_bad_inputs(kw, name):
@@ -523,7 +531,7 @@ def _all_models():
         "drag": A.ConstantDrag(0.4, 2.0),
         "damping": A.RateDamping(S, B, C, CLP, CMQ, CNR),
         "axisymmetric": _axisym(np.array([-24.0, -26.0, -25.0])),
-        "wind": _wind_model([RNG.normal(size=W_SHAPE) for _ in range(6)], (-3.0, 0.0, 0.0)),
+        "wind": _wind_model(_random_tables(), (-3.0, 0.0, 0.0)),
         "composite": A.CompositeAerodynamics(
             A.ConstantDrag(0.4, 2.0), A.RateDamping(S, B, C, CLP, CMQ, CNR)
         ),

@@ -675,6 +675,30 @@ def _stage(data):
             lambda d: d["launch_site"].__setitem__("latitude_deg", 91.0),
             r"launch_site\.latitude_deg",
         ),
+        # A model's own checks name the table (before: the bare message, no key path).
+        (
+            lambda d: _stage(d)["aero"].__setitem__(
+                "mach", [*_stage(d)["aero"]["mach"][:-2], 6, 4]
+            ),
+            r"vehicle\.stages\[0\]\.aero: mach must be strictly increasing",
+        ),
+        (
+            lambda d: d["vehicle"]["control"].__setitem__(
+                "guidance", {"type": "pitch_program", "times_s": [10, 0], "elevation_deg": [90, 80]}
+            ),
+            r"vehicle\.control\.guidance: times must be strictly increasing",
+        ),
+        (
+            lambda d: d["vehicle"]["control"].__setitem__(
+                "guidance",
+                {"type": "pitch_program", "times_s": [0, 10], "elevation_deg": [90, 500]},
+            ),
+            r"guidance\.elevation_deg = \[90\.0, 500\.0\] must be within \[-90, 90\]",
+        ),
+        (  # before: 1 was taken as true
+            lambda d: d["vehicle"]["control"]["guidance"].__setitem__("in_plane", 1),
+            r"guidance\.in_plane = 1 must be one of",
+        ),
     ],
 )
 def test_vehicle_file_errors_name_the_key(edit, match):

@@ -88,6 +88,10 @@ def test_options_are_checked_when_the_program_is_not_traced(nesc):
     bad = eqx.tree_at(lambda y: y.m, y0, np.asarray(np.nan))
     with pytest.raises(ValueError, match="y0.m"):
         nesc.simulate(bad)
+    with pytest.raises(ValueError, match="y0.m must be > 0"):
+        nesc.simulate(eqx.tree_at(lambda y: y.m, y0, np.asarray(-1.0)))
+    with pytest.raises(ValueError, match=r"max_steps must be an int in \[1, 100000000\]"):
+        nesc.simulate(max_steps=2**62)  # before: an OverflowError from diffrax's loop
 
 
 def test_keys_see_every_static_value_and_the_arrays_shapes(nesc):

@@ -97,6 +97,13 @@ def test_read_eng_errors_name_line_and_field(text, match):
         read_eng(text)
 
 
+def test_read_eng_of_a_file_that_is_not_text_names_the_file(tmp_path):
+    path = tmp_path / "binary.eng"
+    path.write_bytes(b"T100 29 124 5 0.03 0.06 X\n 0.1 5\xff\n")
+    with pytest.raises(EngError, match=r"binary\.eng: not a text file"):
+        read_eng(path)  # before: the bare UnicodeDecodeError
+
+
 # --- the motor model -----------------------------------------------------------------------
 
 
@@ -170,6 +177,9 @@ def _aero(**kw):
         (lambda: _aero(cd_power_on=[0.4]), "cd_power_on must have equal length"),
         (lambda: _aero(x_cp=[1.0, 2.0], cn_alpha=[[2.0, 2.0]]), r"cn_alpha must have shape"),
         (lambda: _aero(drag_mach=[0.0, 0.0]), "drag_mach must be strictly increasing"),
+        # Before: accepted, and the rocket flew to 8.5 x its apogee.
+        (lambda: _aero(cd_power_off=[-0.5, -0.6]), r"cd_power_off must be >= 0"),
+        (lambda: _aero(cd_power_on=[0.4, -0.1]), r"cd_power_on must be >= 0"),
         (lambda: Rocket("motor", 1.0, 0.0, (1, 1, 1), _aero()), "motor must be a SolidMotor"),
         (lambda: Rocket(_motor(), 0.0, 0.0, (1, 1, 1), _aero()), "dry_mass must be > 0"),
         (lambda: Rocket(_motor(), 1.0, 0.0, (1, 0, 1), _aero()), "dry_inertia must be > 0"),

@@ -141,14 +141,130 @@ ERRORS = {
 }
 
 
-@pytest.mark.parametrize("kind", sorted(ERRORS))
+ERRORS |= {
+    # Found by a review of bad input (twenty-ninth session): each flew, crashed with a
+    # traceback from deep inside, or was read and then ignored.
+    "a list for a choice": (
+        "simulation.solver",
+        ["tsit5"],
+        ["simulation.solver", "['tsit5']", "'tsit5'"],
+    ),  # before: TypeError: unhashable type: 'list'
+    "a list among the events": (
+        "simulation.events",
+        [["apogee"]],
+        ["simulation.events", "allowed items"],
+    ),
+    "an event twice": (
+        "simulation.events",
+        ["ground_impact", "apogee", "apogee_terminal"],
+        ["simulation.events", "at most once"],
+    ),  # before: a traceback from simulate's check
+    "max_steps past the solver's counter": (
+        "simulation.max_steps",
+        2**63 - 1,
+        ["simulation.max_steps", "9223372036854775807", "<= 100000000"],
+    ),  # before: an OverflowError from diffrax's loop
+    "an output grid too fine": (
+        "simulation.output_step_s",
+        1e-9,
+        ["simulation.output_step_s", "1e-09", "at most 1000000"],
+    ),  # before: numpy asked for 7 GB
+    "a start below the ground": (
+        "initial.altitude_m",
+        -1.0,
+        ["initial.altitude_m = -1.0", "below the ground", "ground_impact"],
+    ),  # before: flew underground, the impact never detected, status ok
+    "a start on the ground, not climbing": (
+        "initial.altitude_m",
+        0.0,
+        ["initial.altitude_m = 0.0", "at the ground", "not climbing"],
+    ),
+}
+
+_AXISYMMETRIC = {
+    "type": "axisymmetric",
+    "mach": [0.0, 1.0],
+    "alpha_total_deg": [0.0, 10.0],
+    "ca": [[0.3, 0.3], [0.4, 0.4]],
+    "cn": [[0.0, 0.5], [0.0, 0.6]],
+    "x_cp_m": [0.0, 0.0],
+    "area_m2": 0.01,
+}
+MULTI_ERRORS = {
+    # kind: ({key path: value}, substrings the message must contain)
+    "point-mass gravity given a radius": (
+        {"gravity.model": "point_mass", "gravity.radius_m": 6.4e6},
+        ["unknown key(s) gravity.radius_m"],
+    ),  # before: read and unused
+    "uniform gravity given mu": (
+        {"earth.shape": "flat", "gravity.model": "uniform", "gravity.mu_m3_s2": 4e14},
+        ["unknown key(s) gravity.mu_m3_s2"],
+    ),
+    "aero knots not increasing, in degrees": (
+        {"vehicle.aero": [_AXISYMMETRIC | {"alpha_total_deg": [10.0, 0.0]}]},
+        ["vehicle.aero[0]", "alpha_total_deg must be strictly increasing", "[10.0, 0.0]"],
+    ),  # before: "alpha_total must be ...", no key path, in radians
+    "one Mach point": (
+        {
+            "vehicle.aero": [
+                _AXISYMMETRIC
+                | {"mach": [0.5], "ca": [[0.3, 0.3]], "cn": [[0.0, 0.5]]}
+                | {"x_cp_m": [0.0]}
+            ]
+        },
+        ["vehicle.aero[0]", "mach", "length >= 2"],
+    ),
+    "a wind profile not increasing": (
+        {
+            "wind.model": "profile",
+            "wind.altitudes_m": [100.0, 0.0],
+            "wind.velocity_ned_m_s": [[0.0, 1.0, 0.0], [0.0, 2.0, 0.0]],
+        },
+        ["wind: ", "strictly increasing"],
+    ),
+}
+
+
+def _with(changes: dict):
+    data = copy.deepcopy(BASE)
+    for path, value in changes.items():
+        node = data
+        keys = path.split(".")
+        for k in keys[:-1]:
+            node = node.setdefault(k, {})
+        node[keys[-1]] = value
+    return data
+
+
+@pytest.mark.parametrize("kind", sorted(ERRORS) + sorted(MULTI_ERRORS))
 def test_error_names_key_value_and_what_is_allowed(kind):
-    path, value, needles = ERRORS[kind]
+    if kind in ERRORS:
+        path, value, needles = ERRORS[kind]
+        data = _set(path, value)
+    else:
+        changes, needles = MULTI_ERRORS[kind]
+        data = _with(changes)
     with pytest.raises(ScenarioError) as err:
-        parse_scenario(_set(path, value))
+        parse_scenario(data)
     message = str(err.value)
     for needle in needles:
         assert needle in message, f"{needle!r} not in {message!r}"
+
+
+def test_a_flight_from_the_ground_climbing_is_allowed():
+    climbing = _with({"initial.altitude_m": 0.0, "initial.velocity_ned_m_s": [0.0, 10.0, -10.0]})
+    assert float(parse_scenario(climbing).y0.m) == 1.0
+    # Without the ground-impact event nothing is below the ground.
+    assert parse_scenario(_with({"initial.altitude_m": -5.0, "simulation.events": []}))
+
+
+def test_a_flag_is_true_or_false_not_a_number():
+    from launchjax._toml import Table
+
+    for value in (1, 0.0):
+        with pytest.raises(ScenarioError, match="flag = "):
+            Table({"flag": value}, "t").choice("flag", {True, False}, True)
+    assert Table({"flag": False}, "t").choice("flag", {True, False}, True) is False
 
 
 def test_wind_in_up_east_north_components_is_the_same_wind():
@@ -270,3 +386,24 @@ def test_the_summary_is_of_the_end_of_a_flight_that_an_event_ends():
     assert s["max_q"]["t_s"] == s["t_final_s"]
     assert s["max_q"]["qbar_pa"] == pytest.approx(s["final"]["qbar_pa"], rel=1e-12)
     assert s["max_q"]["mach"] == pytest.approx(s["final"]["mach"], rel=1e-12)
+
+
+@pytest.mark.slow  # one NESC flight's compile
+def test_the_summary_of_a_flight_that_never_left_its_start():
+    # A body of 1e-300 kg: the solver never accepts a step, and the flight ends at t0 with
+    # no output row (before: summarize raised "zero-size array to reduction operation").
+    import dataclasses
+
+    import equinox as eqx
+    import jax.numpy as jnp
+
+    from launchjax.summary import format_summary, summarize
+
+    scenario = load_scenario(BUILTIN["nesc_06"])
+    y0 = eqx.tree_at(lambda y: y.m, scenario.y0, jnp.asarray(1e-300))
+    traj = dataclasses.replace(scenario, y0=y0, max_steps=64).simulate()
+    assert traj.status_name() == "max_steps" and not np.any(np.asarray(traj.valid))
+    summary = summarize(traj)
+    assert summary["t_final_s"] == 0.0 and summary["max_q"]["t_s"] == 0.0
+    assert summary["final"]["altitude_m"] == pytest.approx(9144.0, abs=1.0)
+    assert "max_steps" in format_summary(summary)
