@@ -14,7 +14,8 @@ interpolation follows dispersed masses, the tower-clear event follows the site),
 
 Status per sample (`SampleStatus`): the solver's (max_steps, solver_failed, nonfinite) first,
 then the flight's (ground impact for launch vehicles, excessive alpha above a q-bar floor,
-excessive q-alpha). Summaries of any sample that is not `ok` are kept in the table with its
+excessive q-alpha); a sample whose dispersed start mass is not positive is not flown
+(invalid_start). Summaries of any sample that is not `ok` are kept in the table with its
 status but excluded from the statistics; a failed sample never changes the others (each
 sample's solve is independent, flown one after another in the chunk's program or, with
 ``batching="vmap"``, in lockstep).
@@ -48,7 +49,7 @@ import numpy as np
 
 from launchjax import orbit, programs
 from launchjax import quaternion as quat
-from launchjax.dispersions import DispersionSet
+from launchjax.dispersions import DispersionError, DispersionSet
 from launchjax.dynamics import FlightState, diagnostics
 from launchjax.environment import EllipsoidEarth, Environment
 from launchjax.events import IncidenceLimit
@@ -59,6 +60,7 @@ from launchjax.massprops import LinearMassProperties
 from launchjax.numerics import check_option, output_grid, safe_atan2, safe_norm
 from launchjax.simulate import STEP_CONTROLS, Tolerance, simulate
 from launchjax.trajectory import FlightStatus, channels, peak_to_end, with_rows
+from launchjax.vehicle import RigidBody
 
 __all__ = [
     "FlightModel",
@@ -82,6 +84,7 @@ class SampleStatus(enum.IntEnum):
     ground_impact = 4  # hit the ground (a failure for launch vehicles)
     excessive_alpha = 5  # alpha_t above Limits.max_alpha while q-bar >= Limits.alpha_qbar_floor
     excessive_qbar_alpha = 6  # q-bar alpha_t above Limits.max_qbar_alpha
+    invalid_start = 7  # a start mass <= 0 (a dispersion beyond the physical): not flown
 
 
 @dataclasses.dataclass(frozen=True)
@@ -166,6 +169,14 @@ class FlightModel(eqx.Module):
             events=scenario.events,
             t0=scenario.t0,
         )
+
+    def unread_paths(self) -> dict[str, str]:
+        """Leaves that a dispersion may name but `build` never reads: path -> what to
+        disperse instead. A rigid body flown from a given initial state starts with that
+        state's mass (its `mass` only makes an initial state): dispersing it changed nothing."""
+        if self.site is None and isinstance(self.vehicle, RigidBody):
+            return {"vehicle.mass": "y0.m, the initial state's mass"}
+        return {}
 
     def build(self):
         """(vehicle, env, y0, events) made consistent after dispersion."""
@@ -496,6 +507,15 @@ class MonteCarlo:
             raise ValueError(f"history_samples must be an integer >= 0, got {history_samples!r}")
         self.model = model
         self.dispersions = dispersions.check(model)
+        unread = model.unread_paths()
+        for k, d in enumerate(self.dispersions.dispersions):
+            for path in d.paths:
+                instead = unread.get(path.replace(" ", ""))
+                if instead is not None:
+                    raise DispersionError(
+                        f"dispersions[{k}] {d.name!r}: path {path!r} is not read by the flight "
+                        f"(it starts from its initial state): disperse {instead}"
+                    )
         self.t1, self.ts = float(t1), np.asarray(ts, dtype=float)
         self.seed, self.solver, self.tolerance = int(seed), solver, tolerance
         self.step_control = step_control
@@ -548,7 +568,7 @@ class MonteCarlo:
         `output_step`)."""
         if not output_step > 0:
             raise ValueError(f"output_step must be > 0, got {output_step}")
-        ts = output_grid(scenario.t0, scenario.t1, output_step)
+        ts = output_grid(scenario.t0, scenario.t1, output_step, where="output_step")
         kw.setdefault("solver", scenario.solver)
         kw.setdefault("tolerance", scenario.tolerance)
         kw.setdefault("step_control", scenario.step_control)
@@ -585,8 +605,12 @@ class MonteCarlo:
             )
             events = events + (limit,)
         # A dispersed number that is NaN makes the start state NaN: `simulate` then flags the
-        # flight `nonfinite` without integrating it.
-        y0 = jax.tree.map(lambda a: jnp.where(_nan_in((vehicle, env, events)), jnp.nan, a), y0)
+        # flight `nonfinite` without integrating it. So does a start mass that is not
+        # positive (a mass dispersion wide enough to draw one), flagged `invalid_start`: it
+        # flew, with its accelerations reversed, and came out `ok`.
+        massless = y0.m <= 0
+        bad = _nan_in((vehicle, env, events)) | massless
+        y0 = jax.tree.map(lambda a: jnp.where(bad, jnp.nan, a), y0)
         kwargs = {} if adjoint is None else {"adjoint": adjoint}
         traj = simulate(
             vehicle,
@@ -604,6 +628,8 @@ class MonteCarlo:
         )
         ch, ch_cutoff, ch_end = summary_channels(traj, dispersed)
         summary = flight_summary(traj, dispersed, self.limits, ch, ch_cutoff, ch_end)
+        invalid = float(SampleStatus.invalid_start)
+        summary["status"] = jnp.where(massless, invalid, summary["status"])
         hist = {c: jnp.where(traj.valid, ch[c], jnp.nan) for c in self.history_channels}
         return summary, hist
 

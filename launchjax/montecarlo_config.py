@@ -45,7 +45,8 @@ from launchjax.dispersions import (
     Uniform,
 )
 from launchjax.montecarlo import BATCHING, Limits, MonteCarlo
-from launchjax.simulate import STEP_CONTROLS, Tolerance
+from launchjax.numerics import output_grid
+from launchjax.simulate import MAX_STEPS, STEP_CONTROLS, Tolerance
 
 __all__ = ["builtin_campaigns", "load_campaign", "parse_dispersions"]
 
@@ -209,7 +210,7 @@ def load_campaign(config, **overrides) -> MonteCarlo:
             raise ScenarioError("montecarlo.history_channels must be a list of channel names")
         kwargs = dict(
             output_step=mc.get("output_step_s", 1.0, lo=0, strict_lo=True),
-            max_steps=mc.integer("max_steps", 4096, lo=1),
+            max_steps=mc.integer("max_steps", 4096, lo=1, hi=MAX_STEPS),
             tolerance=scenario.tolerance
             if "tolerance_scale" not in mc.data
             else Tolerance().scaled(mc.get("tolerance_scale", lo=0, strict_lo=True)),
@@ -222,6 +223,10 @@ def load_campaign(config, **overrides) -> MonteCarlo:
             config={"name": path.stem, "sources": sources},
         )
         mc.done()
+        try:
+            output_grid(scenario.t0, scenario.t1, kwargs["output_step"], "montecarlo.output_step_s")
+        except ValueError as err:
+            raise ScenarioError(str(err)) from err
         kwargs.update(overrides)
         try:
             return MonteCarlo.from_scenario(scenario, dispersions, **kwargs)

@@ -521,6 +521,26 @@ def test_bad_specs_are_rejected_naming_the_entry(spec, corr, match):
     assert "dispersions[" in str(err.value) or "correlations[" in str(err.value)
 
 
+def test_a_dispersion_the_flight_never_reads_is_refused():
+    # A rigid body flown from a given state starts with that state's mass: dispersing the
+    # body's `mass` changed nothing (before: accepted, every sample the nominal flight).
+    spec = DispersionSet([Dispersion("m", "vehicle.mass", Normal(0.1), mode="relative")])
+    with pytest.raises(DispersionError, match=r"dispersions\[0\] 'm'.*not read.*disperse y0\.m"):
+        MonteCarlo(_model(), spec, t1=1.0, ts=[0.0, 1.0])
+
+
+def test_a_sample_without_positive_mass_is_not_flown():
+    # Before: a start mass of -10 kg flew (its accelerations reversed) and came out ok.
+    spec = DispersionSet([Dispersion("dm", "y0.m", Uniform(-20.0, 0.0))])
+    mc = MonteCarlo(_model(), spec, t1=5.0, ts=np.linspace(0.0, 5.0, 6), max_steps=256)
+    cols = mc.run_indices(np.arange(8), chunk=8)
+    mass = 10.0 + cols["disp.dm"]
+    assert 0 < np.count_nonzero(mass <= 0) < 8
+    np.testing.assert_array_equal(cols["status"][mass <= 0], SampleStatus.invalid_start)
+    np.testing.assert_array_equal(cols["status"][mass > 0], SampleStatus.ok)
+    assert np.all(np.isfinite(cols["cutoff_altitude_m"][mass > 0]))
+
+
 def test_bad_runner_arguments(mc):
     with pytest.raises(ValueError, match="n must be a positive integer"):
         mc.run(0, progress=False)

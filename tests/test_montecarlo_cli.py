@@ -99,6 +99,9 @@ def _campaign(tmp_path, extra: str) -> str:
             r"unknown key\(s\) dispersion\[0\].sigmaa",
         ),
         ("[montecarlo]\nmax_steps = 0\n", "montecarlo.max_steps = 0 must be >= 1"),
+        # Before: an OverflowError from diffrax's loop, and numpy asking for 224 GiB.
+        ("[montecarlo]\nmax_steps = 1e300\n", "montecarlo.max_steps = 1e.300 must be >= 1 and <= "),
+        ("[montecarlo]\noutput_step_s = 1e-9\n", "montecarlo.output_step_s = 1e-09 gives"),
         ("[montecarlo]\nseed = 2.5\n", "montecarlo.seed = 2.5 must be a whole number"),
         (
             '[montecarlo]\nbatching = "pmap"\n',

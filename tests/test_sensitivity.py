@@ -30,7 +30,7 @@ OUTCOMES = ("event.ground_impact_s", "impact_downrange_m", "cutoff_speed_earth_m
 SPEC = DispersionSet(
     [
         Dispersion("cd", "vehicle.aero.cd", Normal(0.02), mode="relative"),
-        Dispersion("mass", "vehicle.mass", Uniform(-0.2, 0.2)),
+        Dispersion("mass", "y0.m", Uniform(-0.2, 0.2)),
         Dispersion("v_up", "y0.v_i[2]", Normal(0.5)),
         Dispersion("v", "y0.v_i", Normal(0.3), per_element=True),
     ],
@@ -103,7 +103,7 @@ def test_input_covariance_of_correlated_non_normal_draws():
         [
             Dispersion("v_up", "y0.v_i[2]", Normal(0.5)),
             Dispersion("cd", "vehicle.aero.cd", LogNormal(s_log), mode="factor"),
-            Dispersion("mass", "vehicle.mass", Uniform(-0.2, 0.2)),
+            Dispersion("mass", "y0.m", Uniform(-0.2, 0.2)),
         ],
         [Correlation(("v_up", "cd", "mass"), ((1, rho, rho), (rho, 1, rho), (rho, rho, 1)))],
     )
