@@ -510,7 +510,14 @@ def _set(model, target, value):
 def apply_parameters(model, values: dict):
     """The `FlightModel` with each path set to its value (scalars; see `Parameter`)."""
     for k, (path, value) in enumerate(values.items()):
-        model = _set(model, resolve(model, path, f"parameters[{k}]"), jnp.asarray(float(value)))
+        target = resolve(model, path, f"parameters[{k}]")
+        # (As `Parameter.check`: a scalar would fill a whole leaf, e.g. a zero quaternion.)
+        if target.shape not in ((), (1,)) and target.elements is None:
+            raise ValueError(
+                f"parameters[{k}]: path {path!r} is a leaf of shape {target.shape}; a parameter "
+                "is a scalar: name one element (e.g. [0])"
+            )
+        model = _set(model, target, jnp.asarray(float(value)))
     return model
 
 
@@ -529,8 +536,17 @@ def load_parameters(path) -> dict[str, float]:
     import json
     import pathlib
 
-    doc = json.loads(pathlib.Path(path).read_text())
-    if doc.get("format") != PARAMS_FORMAT or not isinstance(doc.get("parameters"), dict):
+    try:
+        doc = json.loads(pathlib.Path(path).read_text())
+    except OSError as err:
+        raise ValueError(f"{path}: cannot read the parameter file: {err.strerror}") from err
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ValueError(f"{path}: not a launchjax parameter file (not JSON: {err})") from err
+    if (
+        not isinstance(doc, dict)
+        or doc.get("format") != PARAMS_FORMAT
+        or not isinstance(doc.get("parameters"), dict)
+    ):
         raise ValueError(f"{path}: not a launchjax parameter file (format {PARAMS_FORMAT})")
     out = {}
     for k, v in doc["parameters"].items():

@@ -5,7 +5,8 @@
                   samples = 0 (nominal flight; >= 2: robust over that many dispersed samples
                   of the campaign), aggregate = "mean" | "mean_std" | "cvar", k = 1,
                   alpha = 0.1, resample = false, adjoint = "reverse" | "checkpointed" | "forward"
-    [[tune.parameter]]  path, transform = "linear" | "positive" | "bounded", scale, lo, hi
+    [[tune.parameter]]  path, transform = "linear" | "positive" | "bounded", scale, lo and hi
+                        (bounded only)
     [[tune.term]]       type = "target" (outcome, target, scale) | "limit" (outcome, limit,
                         scale, side = "upper" | "lower") | "minimize" (outcome, scale) |
                         "path_max" (channel, scale, sharpness) | "path_integral" (channel,
@@ -51,7 +52,10 @@ def _reference(file: pathlib.Path, channel: str, ts, where: str) -> tuple[float,
     for name in ("time_s", channel):
         if name not in names:
             raise ScenarioError(f"{where} {file}: no column {name!r} (columns: {names})")
-    table = np.loadtxt(file, delimiter=",", skiprows=1, ndmin=2)
+    try:
+        table = np.loadtxt(file, delimiter=",", skiprows=1, ndmin=2)
+    except ValueError as err:
+        raise ScenarioError(f"{where} {file}: not a table of numbers: {err}") from err
     t, x = table[:, names.index("time_s")], table[:, names.index(channel)]
     if t.size < 2 or np.any(np.diff(t) <= 0):
         raise ScenarioError(f"{where} {file}: time_s must increase, with >= 2 rows")
@@ -96,13 +100,13 @@ def load_tuning(config) -> tuple[Tuner, dict]:
         tune = Table(data.get("tune", {}), "tune")
         params = []
         for p in tune.tables("parameter"):
+            transform = p.choice("transform", {"linear", "positive", "bounded"}, "linear")
+            # lo and hi are the bounded transform's only: given to another, they are unknown
+            # keys (they bounded nothing, silently).
+            bounds = (p.get("lo"), p.get("hi")) if transform == "bounded" else (None, None)
             params.append(
                 Parameter(
-                    p.text("path"),
-                    p.choice("transform", {"linear", "positive", "bounded"}, "linear"),
-                    p.get("scale", 1.0, lo=0, strict_lo=True),
-                    p.get("lo", None),
-                    p.get("hi", None),
+                    p.text("path"), transform, p.get("scale", 1.0, lo=0, strict_lo=True), *bounds
                 )
             )
             p.done()
@@ -129,6 +133,13 @@ def load_tuning(config) -> tuple[Tuner, dict]:
             raise ScenarioError("tune.resample must be true or false")
         tune.done()
         channels = sorted({t.channel for t in terms if hasattr(t, "channel")})
+        known = set(mc._channel_names())
+        for k, term in enumerate(terms):
+            if hasattr(term, "channel") and term.channel not in known:
+                raise ScenarioError(
+                    f"tune.term[{k}].channel = {term.channel!r} is not a channel; known: "
+                    f"{', '.join(sorted(known))}"
+                )
         if channels:
             mc = mc.replace(history_channels=sorted(set(mc.history_channels) | set(channels)))
         try:

@@ -68,6 +68,21 @@ def test_tune_writes_parameters_that_run_flies(tmp_path, capsys):
         (("steps = 40", "steps = 0"), "tune.steps = 0"),
         (("steps = 40", "steps = 40.5"), "tune.steps = 40.5 must be a whole number"),
         (("scale = 10.0", "scale = -1.0"), "scale = -1.0"),
+        # Bounds bound only the bounded transform (before: read, and nothing bounded).
+        (('transform = "positive"', 'transform = "positive"\nlo = 0.5\nhi = 0.2'), r"unknown key"),
+        (
+            ('transform = "positive"', 'transform = "bounded"\nlo = 0.05'),
+            r"tune.parameter\[0\].hi is required",
+        ),
+        # A path term's channel is named as the term's (before: as history_channels).
+        (
+            (
+                'type = "target"',
+                'type = "path_max"\nchannel = "altitud"\nscale = 1.0\n'
+                '[[tune.term]]\ntype = "target"',
+            ),
+            r"tune.term\[0\].channel = 'altitud' is not a channel",
+        ),
     ],
 )
 def test_bad_tuning_files_name_the_key(tmp_path, change, match):
@@ -87,6 +102,26 @@ def test_parameter_files_are_validated(tmp_path):
     path.write_text(json.dumps({"format": "launchjax-parameters/1", "parameters": {"a": "x"}}))
     with pytest.raises(ValueError, match="must be a finite number"):
         load_parameters(path)
+    # Before: a FileNotFoundError, a JSONDecodeError and an AttributeError from inside.
+    with pytest.raises(ValueError, match=r"missing\.json: cannot read the parameter file"):
+        load_parameters(tmp_path / "missing.json")
+    for text in ("{not json", "[1, 2]"):
+        path.write_text(text)
+        with pytest.raises(ValueError, match="not a launchjax parameter file"):
+            load_parameters(path)
+
+
+def test_a_parameter_is_a_scalar_not_a_whole_leaf():
+    from launchjax.montecarlo import FlightModel
+    from launchjax.scenario import load_scenario
+    from launchjax.tuning import apply_parameters
+
+    model = FlightModel.from_scenario(load_scenario(cli.builtin_scenarios()["nesc_06"]))
+    # Before: 0.0 filled the whole quaternion, and the flight ran with q = 0, status ok.
+    with pytest.raises(ValueError, match=r"'y0.q_ib' is a leaf of shape \(4,\)"):
+        apply_parameters(model, {"y0.q_ib": 0.0})
+    tuned = apply_parameters(model, {"y0.q_ib[0]": 0.5})
+    assert float(tuned.y0.q_ib[0]) == 0.5
 
 
 def test_builtin_falcon9_tuning_file_parses():
@@ -148,6 +183,11 @@ def test_track_term_reads_its_reference_onto_the_output_times(tmp_path):
     [
         (("reference.csv", "missing.csv"), r"tune.term\[1\].reference: no file"),
         (('channel = "altitude_m"', 'channel = "mach"'), "no column 'mach'"),
+        # Before: numpy's "could not convert string 'abc'", no key or file.
+        (
+            ("reference.csv", "text.csv"),
+            r"tune.term\[1\].reference .*text.csv: not a table of numbers",
+        ),
     ],
 )
 def test_bad_track_terms_name_the_key(tmp_path, change, match):
@@ -158,6 +198,7 @@ def test_bad_track_terms_name_the_key(tmp_path, change, match):
         header="time_s,altitude_m",
         comments="",
     )
+    (tmp_path / "text.csv").write_text("time_s,altitude_m\n0,1\n1,abc\n")
     config = tmp_path / "tune.toml"
     config.write_text(TUNE + TRACK.replace(*change))
     with pytest.raises(ScenarioError, match=match):
