@@ -21,8 +21,8 @@ dispersed (uniform +- 1 m/s per component) flown two ways, each compiled per bat
 every branch) and `jax.lax.map` (one after another inside one compiled program, each with its
 own steps: how a Monte Carlo chunk flies its samples, `MonteCarlo(batching="map")`, the
 default). On a CPU the map is the faster (the Falcon 9 ascent at a batch of 256 on the 2-core
-VM, twenty-fourth session: 350 against 471 flights/s); the ratio's `best_batched` is the
-faster of the two.
+VM, twenty-fourth session: 471 flights/s for the map against 350 for the vmap); the ratio's
+`best_batched` is the faster of the two.
 
 Fairness: each solver's final state is compared with a reference (launchjax at 1e-3 x the
 scenario's tolerance) and with launchjax at the scenario's tolerance, so the speeds are those
