@@ -43,6 +43,7 @@ def inertia_matrix(inertia: ArrayLike, name: str = "inertia") -> Array:
     inertia = jnp.asarray(inertia, dtype=float)
     if inertia.shape == (3,):
         check_positive(name, inertia)
+        _check_triangle(name, inertia, inertia)
         return jnp.diag(inertia)
     check_shape(name, inertia, (3, 3))
     check_finite(name, inertia)
@@ -50,9 +51,24 @@ def inertia_matrix(inertia: ArrayLike, name: str = "inertia") -> Array:
         value = np.asarray(inertia)
         if not np.allclose(value, value.T, rtol=1e-12, atol=0.0):
             raise ValueError(f"{name} must be symmetric, got {value.tolist()}")
-        if not np.all(np.linalg.eigvalsh(value) > 0):
+        principal = np.linalg.eigvalsh(value)
+        if not np.all(principal > 0):
             raise ValueError(f"{name} must be positive definite, got {value.tolist()}")
+        _check_triangle(name, principal, value)
     return inertia
+
+
+def _check_triangle(name: str, principal, value) -> None:
+    """A body's principal moments obey the triangle inequality (J_1 + J_2 >= J_3: each is a
+    sum of two of the mass's second moments, all >= 0); equality is a lamina."""
+    if not is_concrete(principal):
+        return
+    j = np.sort(np.asarray(principal))
+    if j[2] > (j[0] + j[1]) * (1 + 1e-9):
+        raise ValueError(
+            f"{name} is no rigid body's: its largest principal moment {j[2]:.6g} exceeds the "
+            f"sum of the other two ({j[0]:.6g} + {j[1]:.6g}), got {np.asarray(value).tolist()}"
+        )
 
 
 class AbstractMassProperties(eqx.Module):

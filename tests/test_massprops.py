@@ -14,7 +14,7 @@ import launchjax  # noqa: F401  (turns on float64)
 from launchjax import massprops as MP
 
 J_FULL = np.array([[4.0e6, 1.0e3, -2.0e3], [1.0e3, 3.0e8, 5.0e2], [-2.0e3, 5.0e2, 3.0e8]])
-J_EMPTY = np.diag([5.0e5, 4.0e7, 4.1e7])
+J_EMPTY = np.diag([5.0e5, 4.0e7, 4.04e7])  # J_1 + J_2 >= J_3, as for any body
 M_EMPTY, M_FULL = 25_600.0, 433_100.0
 CG_EMPTY = np.array([-30.0, 0.0, 0.01])
 CG_FULL = np.array([-22.0, 0.02, 0.0])
@@ -190,3 +190,20 @@ def test_tabulated_mass_properties_reject_bad_tables():
         TabulatedMassProperties([1.0, 2.0], [[0, 0, 0]], [[1.0, 1.0, 1.0]] * 2)
     with pytest.raises(ValueError, match=r"inertia\[1\] must be > 0"):
         TabulatedMassProperties([1.0, 2.0], [[0, 0, 0]] * 2, [[1.0, 1.0, 1.0], [1.0, -1.0, 1.0]])
+
+
+def test_principal_moments_must_obey_the_triangle_inequality():
+    """J_1 + J_2 >= J_3 for any mass distribution (each moment is a sum of two of its second
+    moments); before, [1, 1, 5] was accepted and flown."""
+    from launchjax.massprops import inertia_matrix
+
+    with pytest.raises(ValueError, match=r"^inertia is no rigid body's: .* 5 exceeds .*1 \+ 1"):
+        inertia_matrix([1.0, 1.0, 5.0])
+    # The same body rotated: its principal moments, not the diagonal, are checked.
+    c, s = np.cos(0.3), np.sin(0.3)
+    r = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    with pytest.raises(ValueError, match="no rigid body's"):
+        inertia_matrix(r @ np.diag([1.0, 5.0, 1.0]) @ r.T)
+    # A lamina (equality) and a thin rod (one moment near 0) are bodies.
+    assert inertia_matrix([1.0, 2.0, 3.0]).shape == (3, 3)
+    assert inertia_matrix([1e-6, 10.0, 10.0]).shape == (3, 3)
