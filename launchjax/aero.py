@@ -29,6 +29,7 @@ import abc
 
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from launchjax.numerics import (
@@ -40,6 +41,7 @@ from launchjax.numerics import (
     clamp,
     interp1d,
     interp_table,
+    is_concrete,
     safe_atan2,
     safe_norm,
     safe_normalize,
@@ -217,8 +219,8 @@ class AxisymmetricTables(AbstractAerodynamics):
     area: Float[Array, ""]
 
     def __init__(self, mach, alpha_total, ca, cn, x_cp, area):
-        self.mach = _knots("mach", mach)
-        self.alpha_total = _knots("alpha_total", alpha_total)
+        self.mach = _knots("mach", mach, 0.0, np.inf, "[0, inf)")
+        self.alpha_total = _knots("alpha_total", alpha_total, 0.0, np.pi, "[0, pi] rad")
         shape = (self.mach.shape[0], self.alpha_total.shape[0])
         self.ca = _table("ca", ca, shape)
         self.cn = _table("cn", cn, shape)
@@ -274,9 +276,9 @@ class WindAxisTables(AbstractAerodynamics):
     r_ref: Float[Array, "3"]
 
     def __init__(self, alpha, beta, mach, cl, cd, cy, cll, cm, cn, area, span, chord, r_ref):
-        self.alpha = _knots("alpha", alpha)
-        self.beta = _knots("beta", beta)
-        self.mach = _knots("mach", mach)
+        self.alpha = _knots("alpha", alpha, -np.pi, np.pi, "[-pi, pi] rad")
+        self.beta = _knots("beta", beta, -np.pi / 2, np.pi / 2, "[-pi/2, pi/2] rad")
+        self.mach = _knots("mach", mach, 0.0, np.inf, "[0, inf)")
         shape = (self.alpha.shape[0], self.beta.shape[0], self.mach.shape[0])
         names = ("cl", "cd", "cy", "cll", "cm", "cn")
         self.tables = jnp.stack(
@@ -323,9 +325,15 @@ class CompositeAerodynamics(AbstractAerodynamics):
         return force, moment
 
 
-def _knots(name, knots):
+def _knots(name, knots, lo=-np.inf, hi=np.inf, range_text=""):
+    """Increasing knots within [lo, hi] (the angles a flight can reach: a table of angles in
+    degrees given where radians are meant ends far outside them)."""
     knots = jnp.asarray(knots, dtype=float)
     check_knots(name, knots)
+    if is_concrete(knots):
+        k = np.asarray(knots)
+        if not (k[0] >= lo and k[-1] <= hi):
+            raise ValueError(f"{name} must lie within {range_text}, got {k.tolist()}")
     return knots
 
 

@@ -86,6 +86,7 @@ from launchjax.numerics import (
     check_positive,
     check_shape,
     interp1d,
+    is_concrete,
     safe_atan2,
     safe_norm,
 )
@@ -452,10 +453,17 @@ class RailLaunchSite(eqx.Module):
         c_ie = env.dcm_ei(t0).T
         r_i, omega = c_ie @ origin_e, env.omega_i()
         apparent = env.gravity.acceleration(r_i) - jnp.cross(omega, jnp.cross(omega, r_i))
+        exit_travel = self.rail_length - rocket.rail_offset()
+        if is_concrete(exit_travel) and not float(exit_travel) > 0:
+            raise ValueError(
+                f"rail_length = {float(self.rail_length):g} m must exceed the rocket's "
+                f"rail_offset() = {float(rocket.rail_offset()):g} m (|rail_button - "
+                "nozzle_position|, the rail it covers at ignition): nothing left to guide it"
+            )
         return RailState(
             origin_e=origin_e,
             direction_e=direction_e,
-            exit_travel=self.rail_length - rocket.rail_offset(),
+            exit_travel=exit_travel,
             gravity_along=(c_ie @ direction_e) @ apparent,
         )
 

@@ -22,10 +22,12 @@ Layout (every table but [vehicle] and [initial] optional)::
                   reference_altitude_m (or velocity_uen_m_s, shear_uen_per_m: the same in
                   Up-East-North components); speed_m_s, direction_from_deg (blowing from,
                   clockwise from north), scale (directional_profile)
-    [vehicle]     mass_kg, inertia_kg_m2 ([3] or [3][3]), cg_m  (type = "launch_vehicle":
-                  `vehicle_config`; type = "rocket", with a rail [launch_site]: `rocket_config`)
+    [vehicle]     mass_kg, inertia_kg_m2 ([3] or [3][3]; principal moments J_1 + J_2 >= J_3),
+                  cg_m  (type = "launch_vehicle": `vehicle_config`; type = "rocket", with a
+                  rail [launch_site]: `rocket_config`)
     [[vehicle.aero]] type = "constant_drag" | "rate_damping" | "axisymmetric" | "wind_axis"
-                  and that model's keys (see `_AERO`)
+                  and that model's keys (see `_AERO`; knots alpha_total_deg in [0, 180],
+                  alpha_deg in [-180, 180], beta_deg in [-90, 90], mach >= 0)
     [initial]     latitude_deg, longitude_deg, altitude_m (with ground_impact: above the
                   ground, or on it climbing), velocity_ned_m_s,
                   euler_ned_deg (yaw, pitch, roll), body_rates_deg_s,
@@ -240,17 +242,19 @@ def _rate_damping(t):
     )
 
 
-def _knots_deg(t: _Table, key: str) -> np.ndarray:
+def _knots_deg(t: _Table, key: str, lo: float, hi: float) -> np.ndarray:
     """Knots given in degrees [rad], checked as given (the model would show radians)."""
     deg = t.vector(key, (None,))
     with t.naming():
         check_knots(key, deg)
+    if not (deg[0] >= lo and deg[-1] <= hi):
+        raise ScenarioError(f"{t._key(key)} = {deg.tolist()} must lie within [{lo}, {hi}] deg")
     return deg * DEG
 
 
 def _axisymmetric(t):
     mach = t.vector("mach", (None,))
-    alpha = _knots_deg(t, "alpha_total_deg")
+    alpha = _knots_deg(t, "alpha_total_deg", 0, 180)
     shape = (len(mach), len(alpha))
     return aero.AxisymmetricTables(
         mach=mach,
@@ -263,8 +267,8 @@ def _axisymmetric(t):
 
 
 def _wind_axis(t):
-    alpha = _knots_deg(t, "alpha_deg")
-    beta = _knots_deg(t, "beta_deg")
+    alpha = _knots_deg(t, "alpha_deg", -180, 180)
+    beta = _knots_deg(t, "beta_deg", -90, 90)
     mach = t.vector("mach", (None,))
     shape = (len(alpha), len(beta), len(mach))
     names = ("cl", "cd", "cy", "cll", "cm", "cn")
@@ -411,7 +415,10 @@ def parse_scenario(data: dict, name: str = "scenario") -> Scenario:
     elif vehicle_table.data.get("type") == "rocket":
         vehicle = parse_rocket(vehicle_table)
         site = parse_rail_site(top.table("launch_site"))
-        y0 = site.initial_state(env, vehicle, t0)
+        try:
+            y0 = site.initial_state(env, vehicle, t0)
+        except ValueError as err:
+            raise ScenarioError(f"launch_site: {err}") from err
     else:
         vehicle = _vehicle(vehicle_table)
         ground = next((e.altitude for e in events if isinstance(e, GroundImpact)), None)

@@ -461,6 +461,9 @@ def _wind_args(**kw):
         (dict(mach=[3.0, 1.5, 0.5]), "mach"),
         (dict(alpha_total=[0.0, 0.2, 0.1]), "alpha_total"),
         (dict(alpha_total=[0.0]), "alpha_total"),
+        # Degrees where radians are meant (before: accepted, a table far beyond 180 deg).
+        (dict(alpha_total=[0.0, 10.0, 20.0]), "alpha_total"),
+        (dict(mach=[-0.5, 1.5, 3.0]), "mach"),
         (dict(mach=[0.5, np.nan, 3.0]), "mach"),
         (dict(ca=np.zeros((3, 2))), "ca"),
         (dict(cn=np.zeros((2, 3))), "cn"),
@@ -480,6 +483,8 @@ def test_axisymmetric_bad_inputs(kw, name):
     [
         (dict(alpha=W_ALPHA[::-1]), "alpha"),
         (dict(beta=[0.0, 0.0, 0.1]), "beta"),
+        (dict(alpha=[-10.0, 0.0, 5.0, 15.0]), "alpha"),  # degrees: before, accepted
+        (dict(beta=[-2.0, 0.0, 2.0]), "beta"),  # beyond +-pi/2
         (dict(mach=[[0.2, 0.9]]), "mach"),
         (dict(cl=np.zeros((4, 3, 3))), "cl"),
         (dict(cm=np.zeros((3, 4, 4))), "cm"),

@@ -312,6 +312,12 @@ def _scenario_data():
         (lambda d: d["launch_site"].update(inclination_deg=95.0), "launch_site.inclination_deg"),
         (lambda d: d["launch_site"].pop("rail_length_m"), "launch_site.rail_length_m is req"),
         (lambda d: d["vehicle"]["motor"].update(dry_mass_kg=-1.0), "vehicle.motor.dry_mass_kg"),
+        # A rail button farther from the nozzle than the rail is long (before: accepted, the
+        # rocket "left" the rail at ignition).
+        (
+            lambda d: d["vehicle"].update(rail_button_m=-100.0),
+            r"launch_site: rail_length = 5.2 m must exceed the rocket's rail_offset\(\)",
+        ),
     ],
 )
 def test_scenario_errors_name_the_key(edit, match):

@@ -214,6 +214,14 @@ MULTI_ERRORS = {
         },
         ["vehicle.aero[0]", "mach", "length >= 2"],
     ),
+    "total angle of attack beyond 180 deg": (
+        {"vehicle.aero": [_AXISYMMETRIC | {"alpha_total_deg": [0.0, 270.0]}]},
+        ["vehicle.aero[0].alpha_total_deg = [0.0, 270.0]", "within [0, 180] deg"],
+    ),  # before: accepted (a flight's alpha_t never exceeds 180 deg)
+    "a negative Mach knot": (
+        {"vehicle.aero": [_AXISYMMETRIC | {"mach": [-1.0, 1.0]}]},
+        ["vehicle.aero[0]", "mach must lie within [0, inf)"],
+    ),
     "a wind profile not increasing": (
         {
             "wind.model": "profile",
