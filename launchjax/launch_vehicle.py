@@ -37,11 +37,18 @@ from __future__ import annotations
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 from launchjax.aero import AbstractAerodynamics
 from launchjax.massprops import AbstractMassProperties
-from launchjax.numerics import check_finite, check_nonnegative, check_positive, check_shape
+from launchjax.numerics import (
+    check_finite,
+    check_nonnegative,
+    check_positive,
+    check_shape,
+    is_concrete,
+)
 from launchjax.propulsion import Engine, ThrottleSchedule
 from launchjax.tvc import (
     AbstractGimbalCommand,
@@ -117,6 +124,12 @@ class Stage(eqx.Module):
         check_finite("gimbal_point", gimbal_point)
         check_shape("misalignment", misalignment, (2,))
         check_finite("misalignment", misalignment)
+        if is_concrete(misalignment) and not np.all(np.abs(np.asarray(misalignment)) < np.pi / 2):
+            # (As the actuator's delta_max: beyond it the thrust line points aft or sideways.)
+            raise ValueError(
+                f"misalignment must be below pi/2 rad (90 deg) in each angle, got "
+                f"{np.asarray(misalignment).tolist()}"
+            )
         self.dry_mass = jnp.asarray(dry_mass, dtype=float)
         self.propellant_mass = jnp.asarray(propellant_mass, dtype=float)
         self.engine, self.n_engines = engine, n_engines

@@ -6,6 +6,7 @@ payload_mass_kg = 20000.0
 [[vehicle.stages]]
 dry_mass_kg, propellant_mass_kg, n_engines, gimbal_point_m = [x, y, z],
 coast_time_s = 0, engine_out_time_s (absent: none), misalignment_deg = [pitch, yaw]
+(each within [-45, 45], as delta_max_deg)
 [vehicle.stages.engine]       any two of thrust (thrust_sl_n | thrust_vac_n), mass_flow_kg_s
                               and Isp (isp_sl_s | isp_vac_s); exit_area_m2
 [vehicle.stages.mass]         cg_full_m, cg_empty_m, inertia_full_kg_m2, inertia_empty_kg_m2
@@ -244,6 +245,13 @@ def parse_launch_vehicle(t: Table, parse_aero, plane_normal_i=None, omega_e=0.0)
         n_engines = s.data["n_engines"]
         if not isinstance(n_engines, int):
             raise ScenarioError(f"{s.path}.n_engines must be an integer, got {n_engines!r}")
+        misalignment = s.vector("misalignment_deg", (2,), (0.0, 0.0))
+        if not np.all(np.abs(misalignment) <= 45):
+            # The bound of the actuator's delta_max_deg: together below 90 deg.
+            raise ScenarioError(
+                f"{s._key('misalignment_deg')} = {misalignment.tolist()} must be within "
+                "[-45, 45] deg"
+            )
         stages.append(
             Stage(
                 dry_mass=dry,
@@ -257,7 +265,7 @@ def parse_launch_vehicle(t: Table, parse_aero, plane_normal_i=None, omega_e=0.0)
                 throttle=_throttle(s.table("throttle")),
                 engine_out_time=s.get("engine_out_time_s", np.inf, lo=0),
                 coast_time=s.get("coast_time_s", 0.0, lo=0),
-                misalignment=s.vector("misalignment_deg", (2,), (0.0, 0.0)) * DEG,
+                misalignment=misalignment * DEG,
             )
         )
         s.done()

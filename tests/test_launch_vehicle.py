@@ -196,6 +196,7 @@ def test_constructors_reject_bad_input():
         {"propellant_mass": 0.0},
         {"gimbal_point": (0.0, 0.0)},
         {"coast_time": -1.0},
+        {"misalignment": (0.0, 2.0)},  # radians beyond 90 deg (degrees given?): before, flown
     ):
         with pytest.raises(ValueError):
             Stage(**(kwargs | bad))
@@ -694,6 +695,10 @@ def _stage(data):
                 {"type": "pitch_program", "times_s": [0, 10], "elevation_deg": [90, 500]},
             ),
             r"guidance\.elevation_deg = \[90\.0, 500\.0\] must be within \[-90, 90\]",
+        ),
+        (  # before: accepted, the thrust line turned 60 deg off the axis
+            lambda d: _stage(d).__setitem__("misalignment_deg", [0.0, 60.0]),
+            r"stages\[0\]\.misalignment_deg = \[0\.0, 60\.0\] must be within \[-45, 45\] deg",
         ),
         (  # before: 1 was taken as true
             lambda d: d["vehicle"]["control"]["guidance"].__setitem__("in_plane", 1),
