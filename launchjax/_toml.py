@@ -51,7 +51,8 @@ class Table:
             raise ScenarioError(f"{self._key(key)} = {self.data[key]!r} must be a whole number")
         return int(value)
 
-    def vector(self, key, shape, default=dataclasses.MISSING):
+    def vector(self, key, shape, default=dataclasses.MISSING, *, lo=-math.inf, hi=math.inf):
+        """An array of `shape` (None: any length), finite, every entry within [lo, hi]."""
         self.used.add(key)
         if key not in self.data:
             if default is dataclasses.MISSING:
@@ -72,6 +73,11 @@ class Table:
             )
         if not np.all(np.isfinite(value)):
             raise ScenarioError(f"{self._key(key)} must be finite, got {value.tolist()}")
+        if not np.all((value >= lo) & (value <= hi)):
+            unit = " deg" if key.endswith("_deg") else ""  # (the one unit given as a word)
+            raise ScenarioError(
+                f"{self._key(key)} = {value.tolist()} must be within [{lo:g}, {hi:g}]{unit}"
+            )
         return value
 
     def choice(self, key, allowed, default=dataclasses.MISSING):

@@ -244,11 +244,9 @@ def _rate_damping(t):
 
 def _knots_deg(t: _Table, key: str, lo: float, hi: float) -> np.ndarray:
     """Knots given in degrees [rad], checked as given (the model would show radians)."""
-    deg = t.vector(key, (None,))
+    deg = t.vector(key, (None,), lo=lo, hi=hi)
     with t.naming():
         check_knots(key, deg)
-    if not (deg[0] >= lo and deg[-1] <= hi):
-        raise ScenarioError(f"{t._key(key)} = {deg.tolist()} must lie within [{lo}, {hi}] deg")
     return deg * DEG
 
 

@@ -174,12 +174,7 @@ def _guidance(t: Table, plane_normal_i) -> AbstractGuidance:
         )
     elif kind == "pitch_program":
         times = t.vector("times_s", (None,))
-        elevation = t.vector("elevation_deg", (len(times),))
-        if not np.all(np.abs(elevation) <= 90):
-            raise ScenarioError(
-                f"{t._key('elevation_deg')} = {elevation.tolist()} must be within [-90, 90] deg "
-                "(above the local horizontal)"
-            )
+        elevation = t.vector("elevation_deg", (len(times),), lo=-90, hi=90)  # above horizontal
         with t.naming():
             out = PitchProgram(plane_normal_i, times, elevation * DEG)
     else:
@@ -245,13 +240,6 @@ def parse_launch_vehicle(t: Table, parse_aero, plane_normal_i=None, omega_e=0.0)
         n_engines = s.data["n_engines"]
         if not isinstance(n_engines, int):
             raise ScenarioError(f"{s.path}.n_engines must be an integer, got {n_engines!r}")
-        misalignment = s.vector("misalignment_deg", (2,), (0.0, 0.0))
-        if not np.all(np.abs(misalignment) <= 45):
-            # The bound of the actuator's delta_max_deg: together below 90 deg.
-            raise ScenarioError(
-                f"{s._key('misalignment_deg')} = {misalignment.tolist()} must be within "
-                "[-45, 45] deg"
-            )
         stages.append(
             Stage(
                 dry_mass=dry,
@@ -265,7 +253,8 @@ def parse_launch_vehicle(t: Table, parse_aero, plane_normal_i=None, omega_e=0.0)
                 throttle=_throttle(s.table("throttle")),
                 engine_out_time=s.get("engine_out_time_s", np.inf, lo=0),
                 coast_time=s.get("coast_time_s", 0.0, lo=0),
-                misalignment=misalignment * DEG,
+                # Within delta_max_deg's bound: the two together below 90 deg.
+                misalignment=s.vector("misalignment_deg", (2,), (0.0, 0.0), lo=-45, hi=45) * DEG,
             )
         )
         s.done()
