@@ -72,10 +72,8 @@ def _motor(t: Table) -> SolidMotor:
         propellant_inertia=t.vector("propellant_inertia_kg_m2", (3,), zero3),
     )
     t.done()
-    try:
+    with t.naming():
         return SolidMotor.from_eng(eng, propellant_mass=prop, dry_mass=dry, **geometry)
-    except ValueError as err:
-        raise ScenarioError(f"{t.path}: {err}") from err
 
 
 def _aero(t: Table) -> RocketAerodynamics:
@@ -96,7 +94,7 @@ def _aero(t: Table) -> RocketAerodynamics:
     area = t.get("area_m2", lo=0, strict_lo=True)
     scale = t.get("drag_scale", 1.0, lo=0)
     t.done()
-    try:
+    with t.naming():
         return RocketAerodynamics(
             area,
             mach,
@@ -107,8 +105,6 @@ def _aero(t: Table) -> RocketAerodynamics:
             x_cp=x_cp,
             drag_scale=scale,
         )
-    except ValueError as err:
-        raise ScenarioError(f"{t.path}: {err}") from err
 
 
 def parse_rocket(t: Table) -> Rocket:
@@ -121,10 +117,8 @@ def parse_rocket(t: Table) -> Rocket:
     aero = _aero(t.table("aero"))
     button = t.get("rail_button_m", None)
     t.done()
-    try:
+    with t.naming():
         return Rocket(motor, dry_mass, dry_cg, inertia, aero, rail_button=button)
-    except ValueError as err:
-        raise ScenarioError(f"{t.path}: {err}") from err
 
 
 def parse_rail_site(t: Table) -> RailLaunchSite:

@@ -54,10 +54,8 @@ def _engine(t: Table) -> Engine:
     given = {arg: t.get(key, lo=0, strict_lo=True) for key, arg in keys.items() if key in t.data}
     area = t.get("exit_area_m2", 0.0, lo=0)
     t.done()
-    try:
+    with t.naming():
         return Engine.from_performance(exit_area=area, **given)
-    except ValueError as err:
-        raise ScenarioError(f"{t.path}: {err}") from err
 
 
 def _inertia(t: Table, key: str):
@@ -84,16 +82,12 @@ def _mass(t: Table, m_empty: float, m_full: float):
                 f"{t.path}.masses_kg must cover the stage's burn, [{m_empty}, {m_full}] kg, got "
                 f"[{masses[0]}, {masses[-1]}]"
             )
-        try:
+        with t.naming():
             return TabulatedMassProperties(masses, cg, inertia)
-        except ValueError as err:
-            raise ScenarioError(f"{t.path}: {err}") from err
     cg_empty, cg_full = t.vector("cg_empty_m", (3,)), t.vector("cg_full_m", (3,))
     j_empty, j_full = _inertia(t, "inertia_empty_kg_m2"), _inertia(t, "inertia_full_kg_m2")
-    try:
+    with t.naming():  # e.g. a principal moment <= 0
         props = LinearMassProperties(m_empty, m_full, cg_empty, cg_full, j_empty, j_full)
-    except ValueError as err:  # e.g. a principal moment <= 0
-        raise ScenarioError(f"{t.path}: {err}") from err
     t.done()
     return props
 
@@ -114,10 +108,8 @@ def _throttle(t: Table) -> ThrottleSchedule:
     times = t.vector("times_s", (None,))
     values = t.vector("values", (len(times),))
     t.done()
-    try:
+    with t.naming():
         return ThrottleSchedule(times, values)
-    except ValueError as err:
-        raise ScenarioError(f"{t.path}: {err}") from err
 
 
 def _command(t: Table):
@@ -134,10 +126,8 @@ def _command(t: Table):
         times = t.vector("times_s", (None,))
         pitch = t.vector("pitch_deg", (len(times),)) * DEG
         yaw = t.vector("yaw_deg", (len(times),)) * DEG
-        try:
+        with t.naming():  # e.g. times not increasing
             out = GimbalSchedule(times, pitch, yaw)
-        except ValueError as err:  # e.g. times not increasing
-            raise ScenarioError(f"{t.path}: {err}") from err
     t.done()
     return out
 
@@ -154,10 +144,8 @@ def _schedule(t: Table, key: str, default: float, unit_scale: float = 1.0) -> Sc
     knots = sub.vector("knots", (None,))
     values = sub.vector("values", (len(knots),)) * unit_scale
     sub.done()
-    try:
+    with sub.naming():
         return Schedule(knots, values, variable)
-    except ValueError as err:
-        raise ScenarioError(f"{sub.path}: {err}") from err
 
 
 def _guidance(t: Table, plane_normal_i) -> AbstractGuidance:
